@@ -1,0 +1,1 @@
+"""Ready-made Drake diagrams of vsdrake (closed loops and camera plants)."""

@@ -1,0 +1,172 @@
+"""Closed-loop visual servoing diagrams: planned IBVS and classical IBVS.
+
+Both loops are composed of the same systems::
+
+    reference ──features_desired(_dot)──▶ controller ──V_WC_C──▶ camera plant ──X_WC──▶ camera
+        ▲                                    ▲  │time_scale                                │
+        └────────────────────────────────────┼──┘                                          │
+                                             └──────────────── features ───────────────────┘
+
+The reference is the :class:`~vsdrake.systems.planner.ImageTrajectoryPlanner` (planned IBVS)
+or constant desired features (classical IBVS). The camera plant comes from a factory (see
+:mod:`diagrams.camera_plants`), so it can be swapped without touching anything else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
+
+from vsdrake.math.plan_images import plan_from_images
+from vsdrake.math.planning import ImagePlan, PlanLimits
+from vsdrake.math.servo import ControllerConfig, ServoModel
+from vsdrake.scenario import Scenario
+from vsdrake.systems.camera import CameraProjection
+from vsdrake.systems.controller import AdaptiveIBVSController
+from vsdrake.systems.planner import ImageTrajectoryPlanner
+
+from .camera_plants import CameraPlantFactory, make_free_flying_camera
+
+__all__ = ["ServoLoop", "build_planned_ibvs", "build_classical_ibvs", "plan_limits_for",
+           "LOGGED_SIGNALS"]
+
+#: Signals logged at the camera rate (name -> (system key, output port)).
+LOGGED_SIGNALS = {
+    "features": ("camera", "features"),
+    "depth": ("camera", "depth"),
+    "visible": ("camera", "visible"),
+    "features_desired": ("reference", "features_desired"),
+    "features_desired_dot": ("reference", "features_desired_dot"),
+    "plan_phase": ("reference", "plan_phase"),
+    "V_WC_C": ("controller", "V_WC_C"),
+    "time_scale": ("controller", "time_scale"),
+    "depth_estimate": ("controller", "depth_estimate"),
+    "X_WC_vector": ("plant", "X_WC_vector"),
+}
+
+
+@dataclass
+class ServoLoop:
+    """A built closed loop with handles on its parts.
+
+    Attributes
+    ----------
+    diagram : the Drake diagram. method : ``"planned"`` or ``"classical"``.
+    scenario, config : what it was built from. plan : the image plan (None if classical).
+    systems : the subsystems by role (``reference``, ``controller``, ``camera``, ``plant``).
+    loggers : ``VectorLogSink`` per logged signal (see :data:`LOGGED_SIGNALS`).
+    """
+
+    diagram: Diagram
+    method: str
+    scenario: Scenario
+    config: ControllerConfig
+    plan: ImagePlan | None
+    decomposition: object
+    systems: dict = field(default_factory=dict)
+    loggers: dict[str, VectorLogSink] = field(default_factory=dict)
+
+
+def plan_limits_for(config: ControllerConfig, duration_s: float | None = None) -> PlanLimits:
+    """The plan timing that matches a controller's velocity bounds and distance guess."""
+    return PlanLimits(
+        max_linear_speed_mps=config.max_linear_speed_mps,
+        max_angular_speed_radps=config.max_angular_speed_radps,
+        distance_guess_m=config.distance_guess_m,
+        duration_s=duration_s,
+    )
+
+
+def _wire(builder, method, scenario, config, reference, model, plant_factory, extra):
+    meas = scenario.measurements
+    plant = builder.AddNamedSystem("camera_plant", plant_factory(scenario.X_WC_initial))
+    camera = builder.AddNamedSystem(
+        "camera",
+        CameraProjection(scenario.K_true, scenario.points_O, scenario.X_WO, meas.image_bounds,
+                         noise_std=scenario.noise_std, seed=scenario.seed,
+                         period_s=config.period_s),
+    )
+    controller = builder.AddNamedSystem("controller", AdaptiveIBVSController(model, config))
+    builder.Connect(plant.GetOutputPort("X_WC"), camera.GetInputPort("X_WC"))
+    builder.Connect(camera.GetOutputPort("features"), controller.GetInputPort("features"))
+    builder.Connect(camera.GetOutputPort("depth"), controller.GetInputPort("depth"))
+    builder.Connect(controller.GetOutputPort("V_WC_C"), plant.GetInputPort("V_WC_C"))
+    for port in ("features_desired", "features_desired_dot"):
+        builder.Connect(reference[port], controller.GetInputPort(port))
+    systems = {"controller": controller, "camera": camera, "plant": plant, **extra}
+    loggers = {}
+    for name, (key, port) in LOGGED_SIGNALS.items():
+        source = reference[port] if key == "reference" else systems[key].GetOutputPort(port)
+        logger = LogVectorOutput(source, builder, config.period_s)
+        logger.set_name(f"log_{name}")
+        loggers[name] = logger
+    return systems, loggers
+
+
+def build_planned_ibvs(
+    scenario: Scenario,
+    config: ControllerConfig | None = None,
+    *,
+    camera_plant_factory: CameraPlantFactory = make_free_flying_camera,
+    duration_s: float | None = None,
+    policy: str = "margin",
+) -> ServoLoop:
+    """The planned-IBVS closed loop (paper Sections II-V) for one scenario.
+
+    The plan is made from the scenario's measurements only (images, believed K); its duration
+    follows from the controller's velocity bounds unless ``duration_s`` fixes it.
+    """
+    config = config or ControllerConfig()
+    meas = scenario.measurements
+    plan, dec = plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
+                                 image_bounds=meas.image_bounds,
+                                 limits=plan_limits_for(config, duration_s), policy=policy)
+    model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
+    builder = DiagramBuilder()
+    planner = builder.AddNamedSystem("planner", ImageTrajectoryPlanner(plan, config.period_s))
+    reference = {port: planner.GetOutputPort(port)
+                 for port in ("features_desired", "features_desired_dot", "plan_phase")}
+    systems, loggers = _wire(builder, "planned", scenario, config, reference, model,
+                             camera_plant_factory, {"reference": planner})
+    builder.Connect(systems["controller"].GetOutputPort("time_scale"),
+                    planner.GetInputPort("time_scale"))
+    diagram = builder.Build()
+    diagram.set_name("planned_ibvs")
+    return ServoLoop(diagram, "planned", scenario, config, plan, dec, systems, loggers)
+
+
+def build_classical_ibvs(
+    scenario: Scenario,
+    config: ControllerConfig | None = None,
+    *,
+    camera_plant_factory: CameraPlantFactory = make_free_flying_camera,
+) -> ServoLoop:
+    """Classical IBVS: the same controller regulating to the constant desired image.
+
+    The depth estimates start from the same homography-based scaled reconstruction as the
+    planned loop (so the comparison isolates the planning).
+    """
+    config = config or ControllerConfig()
+    meas = scenario.measurements
+    _, dec = plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
+                              limits=plan_limits_for(config))
+    model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
+    builder = DiagramBuilder()
+    n2 = meas.p_desired.size
+    sources = {
+        "features_desired": ConstantVectorSource(meas.p_desired.ravel()),
+        "features_desired_dot": ConstantVectorSource(np.zeros(n2)),
+        "plan_phase": ConstantVectorSource([1.0]),
+    }
+    reference = {}
+    for port, system in sources.items():
+        builder.AddNamedSystem(f"reference_{port}", system)
+        reference[port] = system.get_output_port()
+    systems, loggers = _wire(builder, "classical", scenario, config, reference, model,
+                             camera_plant_factory, {})
+    diagram = builder.Build()
+    diagram.set_name("classical_ibvs")
+    return ServoLoop(diagram, "classical", scenario, config, None, dec, systems, loggers)

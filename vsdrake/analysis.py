@@ -1,0 +1,137 @@
+"""Logs -> :class:`SimulationRecord` -> metrics (the ``results`` entries of ``vsdrake run``).
+
+A record holds every logged signal at the camera rate plus the task's true geometry, so the
+metrics and the plots read only the record. Records save to ``.npz`` and reload.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from .math.projection import points_in_camera, project
+from .math.se3 import invert_pose, pose_matrix_from_vector, rotation_angle_between
+
+__all__ = ["SimulationRecord", "compute_metrics", "save_record", "load_record",
+           "CONVERGED_POSITION_M", "CONVERGED_ROTATION_DEG", "STATUSES"]
+
+CONVERGED_POSITION_M = 1e-3
+CONVERGED_ROTATION_DEG = 0.1
+STATUSES = ("converged", "not_converged", "target_lost", "error")
+SIGNALS = ("features", "depth", "visible", "features_desired", "features_desired_dot",
+           "plan_phase", "V_WC_C", "time_scale", "depth_estimate", "X_WC_vector")
+
+
+@dataclass(frozen=True)
+class SimulationRecord:
+    """One closed-loop run: signals (rows = camera frames) and context.
+
+    Signals (each (S, n)): ``features``, ``features_desired``, ``features_desired_dot`` (2N),
+    ``depth``, ``depth_estimate``, ``visible`` (N), ``plan_phase``, ``time_scale`` (1),
+    ``V_WC_C`` (6, ``[omega; v]`` in C), ``X_WC_vector`` (7). ``t`` (S,) [s].
+    ``info`` holds the task geometry and run metadata (JSON-serialisable).
+    """
+
+    t: np.ndarray
+    features: np.ndarray
+    depth: np.ndarray
+    visible: np.ndarray
+    features_desired: np.ndarray
+    features_desired_dot: np.ndarray
+    plan_phase: np.ndarray
+    V_WC_C: np.ndarray
+    time_scale: np.ndarray
+    depth_estimate: np.ndarray
+    X_WC_vector: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def X_WO(self) -> np.ndarray:
+        return np.asarray(self.info["X_WO"], dtype=float)
+
+    def X_OC(self, k: int = -1) -> np.ndarray:
+        """True camera pose in the object frame at frame ``k``."""
+        return invert_pose(self.X_WO) @ pose_matrix_from_vector(self.X_WC_vector[k])
+
+
+def save_record(record: SimulationRecord, path: str | Path) -> Path:
+    """Write a record to ``.npz`` (signals as arrays, ``info`` as JSON)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {f.name: getattr(record, f.name) for f in fields(record) if f.name != "info"}
+    np.savez_compressed(path, info=json.dumps(record.info), **arrays)
+    return path
+
+
+def load_record(path: str | Path) -> SimulationRecord:
+    """Read a record written by :func:`save_record`."""
+    with np.load(Path(path), allow_pickle=False) as data:
+        kw = {f.name: np.array(data[f.name]) for f in fields(SimulationRecord) if f.name != "info"}
+        return SimulationRecord(info=json.loads(str(data["info"])), **kw)
+
+
+def _point_errors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = (a - b).reshape(a.shape[0], -1, 2)
+    return np.linalg.norm(d, axis=2).max(axis=1)
+
+
+def compute_metrics(record: SimulationRecord) -> dict:
+    """The result entry of one run (keys of interfaces.md ``vsdrake run``).
+
+    ``status`` is taken from ``record.info["status"]`` when the run stopped early
+    (``target_lost``/``error``), otherwise ``converged`` if the final camera is within
+    :data:`CONVERGED_POSITION_M` and :data:`CONVERGED_ROTATION_DEG` of the desired pose.
+    """
+    info = record.info
+    K = np.asarray(info["K_true"], dtype=float)
+    P = np.asarray(info["points_O"], dtype=float)
+    X_OC_des = np.asarray(info["X_OC_desired"], dtype=float)
+    X_OC = record.X_OC(-1)
+    pos_err = float(np.linalg.norm(X_OC[:3, 3] - X_OC_des[:3, 3]))
+    rot_err = float(np.rad2deg(rotation_angle_between(X_OC[:3, :3], X_OC_des[:3, :3])))
+    p_C = points_in_camera(X_OC, P)
+    if np.all(p_C[:, 2] > 0):
+        final_feat = float(np.max(np.linalg.norm(
+            project(K, p_C) - project(K, points_in_camera(X_OC_des, P)), axis=1)))
+    else:
+        final_feat = float("inf")
+    status = info.get("status", "")
+    if status not in ("target_lost", "error"):
+        ok = pos_err < CONVERGED_POSITION_M and rot_err < CONVERGED_ROTATION_DEG
+        status = "converged" if ok else "not_converged"
+    in_front = record.depth > 0.0
+    outside = (record.visible < 0.5) & in_front
+    centroid_W = (record.X_WO[:3, :3] @ P.mean(axis=0)) + record.X_WO[:3, 3]
+    V = record.V_WC_C
+    return {
+        "name": info["name"],
+        "method": info["method"],
+        "status": status,
+        "message": info.get("message", ""),
+        "converged": status == "converged",
+        "final_position_error_m": pos_err,
+        "final_rotation_error_deg": rot_err,
+        "final_feature_error": final_feat,
+        "started_outside_image": bool(np.any(outside[0])),
+        "left_image": bool(np.any(outside[1:])),
+        "behind_camera": bool(np.any(~in_front)) or bool(info.get("behind_camera", False)),
+        "max_tracking_error": float(np.max(_point_errors(record.features,
+                                                         record.features_desired))),
+        "max_distance_m": float(np.max(np.linalg.norm(record.X_WC_vector[:, 4:] - centroid_W,
+                                                      axis=1))),
+        "peak_linear_speed_mps": float(np.max(np.linalg.norm(V[:, 3:], axis=1))),
+        "peak_angular_speed_radps": float(np.max(np.linalg.norm(V[:, :3], axis=1))),
+        "control_steps": int(info.get("control_steps", len(record.t))),
+        "sim_time_s": float(record.t[-1]),
+        "wall_time_s": float(info.get("wall_time_s", float("nan"))),
+        "X_OC_final": X_OC.tolist(),
+        "plan_variant": info.get("plan_variant"),
+        "plan_duration_s": info.get("plan_duration_s"),
+        "depth_mode": info.get("depth_mode"),
+        "final_depth_estimate_error": float(np.max(np.abs(
+            record.depth_estimate[-1] / record.depth[-1] - 1.0))) if np.all(in_front[-1])
+        else float("inf"),
+    }

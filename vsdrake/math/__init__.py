@@ -1,0 +1,1 @@
+"""Numpy-only math of vsdrake. Never imports pydrake (a test checks it)."""

@@ -1,0 +1,100 @@
+"""IBVS control law with feedforward, velocity bounds and reference time scaling (numpy only).
+
+The paper's law (39) is ``w = k J^+ (x_d - x)``; with feedforward of the planned image rates
+(math.md §5) it becomes ``V = J^+ (beta x_d_dot + k e)``. Velocity bounds are enforced by first
+slowing the reference (``beta < 1``: the planner advances its time law at rate ``beta``) and
+only then scaling the feedback, so the tracking error does not grow when the robot saturates.
+Twists are ``V = [omega; v]`` in the camera frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["damped_pinv", "largest_feasible_scale", "bounded_twist"]
+
+
+def damped_pinv(J: np.ndarray, rcond: float = 1e-9, damping: float = 0.0) -> np.ndarray:
+    """Pseudo-inverse by SVD, with optional damped least squares ``s / (s^2 + damping^2)``.
+
+    Parameters
+    ----------
+    J : (M, 6) matrix.
+    rcond : singular values below ``rcond * s_max`` are dropped.
+    damping : damping factor (same units as ``J``'s singular values); 0 for the plain
+        pseudo-inverse.
+
+    Returns
+    -------
+    (6, M) array.
+    """
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    keep = s > rcond * s[0]
+    inv = np.where(keep, s / (s * s + damping * damping), 0.0) if damping else np.where(
+        keep, 1.0 / np.where(keep, s, 1.0), 0.0
+    )
+    return (Vt.T * inv) @ U.T
+
+
+def _max_scale_in_ball(a: np.ndarray, b: np.ndarray, r: float) -> float:
+    """Largest ``beta`` in ``[0, 1]`` with ``|a + beta b| <= r``, given ``|a| <= r``."""
+    bb = float(b @ b)
+    if bb == 0.0:
+        return 1.0
+    ab = float(a @ b)
+    disc = ab * ab - bb * (float(a @ a) - r * r)
+    root = (-ab + np.sqrt(max(disc, 0.0))) / bb
+    return float(np.clip(root, 0.0, 1.0))
+
+
+def largest_feasible_scale(V_fb, V_ff, max_angular, max_linear) -> float:
+    """Largest ``beta`` in ``[0, 1]`` such that ``V_fb + beta V_ff`` respects both bounds.
+
+    Returns 0 when the feedback alone already violates a bound.
+    """
+    w_fb, v_fb = V_fb[:3], V_fb[3:]
+    if np.linalg.norm(w_fb) > max_angular or np.linalg.norm(v_fb) > max_linear:
+        return 0.0
+    return min(
+        _max_scale_in_ball(w_fb, V_ff[:3], max_angular),
+        _max_scale_in_ball(v_fb, V_ff[3:], max_linear),
+    )
+
+
+def bounded_twist(
+    J_pinv: np.ndarray,
+    error: np.ndarray,
+    xd_dot: np.ndarray,
+    gain: float,
+    max_angular: float,
+    max_linear: float,
+    beta_cap: float = 1.0,
+) -> tuple[np.ndarray, float]:
+    """The IBVS twist ``V = J^+ (beta x_d_dot + k e)`` within the velocity bounds.
+
+    Parameters
+    ----------
+    J_pinv : (6, 2N) pseudo-inverse of the estimated interaction matrix.
+    error : (2N,) ``x_d - x`` in image coordinates.
+    xd_dot : (2N,) planned image rates at the nominal time law (zeros without feedforward).
+    gain : ``k`` [1/s].
+    max_angular, max_linear : bounds on ``|omega|`` [rad/s] and ``|v|`` [m/s].
+    beta_cap : upper bound of the time scale (e.g. a ramp limit), in ``[0, 1]``.
+
+    Returns
+    -------
+    V : (6,) bounded twist ``[omega; v]``.
+    beta : time scale in ``[0, beta_cap]`` applied to the reference.
+    """
+    V_fb = gain * (J_pinv @ error)
+    V_ff = J_pinv @ xd_dot
+    beta = min(beta_cap, largest_feasible_scale(V_fb, V_ff, max_angular, max_linear))
+    V = V_fb + beta * V_ff
+    if beta == 0.0:  # the feedback alone saturates: scale it, keeping its direction
+        scale = min(
+            1.0,
+            max_angular / max(np.linalg.norm(V[:3]), 1e-300),
+            max_linear / max(np.linalg.norm(V[3:]), 1e-300),
+        )
+        V = V * scale
+    return V, beta

@@ -1,0 +1,317 @@
+"""Planned reference image trajectories (paper Sections III-IV; numpy only).
+
+From the decomposed homography ``(R_if, tau = t_if/d_i, n_i)`` and the initial image, build the
+candidate scaled camera paths of :mod:`vsdrake.math.paths`, reject the ones that put a point
+behind the camera or cross the target plane, choose the one that keeps the points inside the
+image with the largest margin, time it with the quintic law and map it to image space::
+
+    H_d(s) = R_d(s)^T (I - p(s) n_i^T),   m_d,j ∝ H_d(s) m_i,j,   x_d,j = K m_d,j
+
+with analytic rates ``dx_d/dt = ds/dt · dx_d/ds``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .paths import PATH_FAMILIES, PathSpec, evaluate_path, make_path, path_rotations
+from .projection import bounds_margin
+from .se3 import axis_angle_from_rotation, skew
+from .timelaw import QUINTIC_PEAK_RATE, normalized_time, quintic, quintic_rate
+
+__all__ = [
+    "PlanLimits",
+    "CandidateReport",
+    "ImagePlan",
+    "PlanSamples",
+    "PlanningError",
+    "plan_image_trajectory",
+    "reference_features",
+    "paper_preferred_family",
+]
+
+
+class PlanningError(ValueError):
+    """No candidate path is physically feasible (every one loses the target)."""
+
+
+@dataclass(frozen=True)
+class PlanLimits:
+    """Velocity bounds and timing options of a plan.
+
+    Attributes
+    ----------
+    max_linear_speed_mps, max_angular_speed_radps : the robot's bounds on ``|v|``, ``|omega|``.
+    speed_fraction : share of the bounds the reference may use (the rest is feedback headroom).
+    distance_guess_m : the guess ``d^_i`` of the distance to the target plane, used to turn the
+        scaled path into a linear speed (the true ``d_i`` is not observable from images).
+    min_duration_s : lower bound of the duration; ``duration_s`` fixes it (bounds then ignored).
+    """
+
+    max_linear_speed_mps: float = 0.5
+    max_angular_speed_radps: float = 0.75
+    speed_fraction: float = 0.8
+    distance_guess_m: float = 1.0
+    min_duration_s: float = 2.0
+    duration_s: float | None = None
+
+    def __post_init__(self):
+        for key in ("max_linear_speed_mps", "max_angular_speed_radps", "distance_guess_m"):
+            if not getattr(self, key) > 0.0:
+                raise ValueError(f"PlanLimits.{key} must be > 0, got {getattr(self, key)}")
+        if not 0.0 < self.speed_fraction <= 1.0:
+            raise ValueError(f"PlanLimits.speed_fraction must be in (0, 1], got {self.speed_fraction}")
+        if self.duration_s is not None and not self.duration_s >= 0.0:
+            raise ValueError(f"PlanLimits.duration_s must be >= 0, got {self.duration_s}")
+
+
+@dataclass(frozen=True)
+class CandidateReport:
+    """How one candidate path fared (scaled quantities; image margin in image units)."""
+
+    family: str
+    feasible: bool
+    image_margin: float
+    min_depth_ratio: float
+    min_plane_distance_ratio: float
+    rejected_because: str = ""
+
+
+@dataclass(frozen=True)
+class PlanSamples:
+    """A plan sampled at times ``t`` (S samples, N points)."""
+
+    t: np.ndarray  # (S,) [s]
+    s: np.ndarray  # (S,) path parameter
+    features_desired: np.ndarray  # (S, N, 2) image coordinates
+    features_desired_dot: np.ndarray  # (S, N, 2) image coordinates per second
+    R_d: np.ndarray  # (S, 3, 3) reference orientation in F_i
+    p_d_scaled: np.ndarray  # (S, 3) reference origin in F_i over d_i
+    depth_ratio: np.ndarray  # (S, N) Z_j^d / d_i
+
+
+@dataclass(frozen=True)
+class ImagePlan:
+    """A planned reference image trajectory. Sample it with :meth:`sample`."""
+
+    K: np.ndarray
+    image_bounds: np.ndarray | None
+    m_initial: np.ndarray  # (N, 3) normalised rays of the initial image
+    n_i: np.ndarray
+    path: PathSpec
+    duration_s: float
+    variant: str
+    reason: str
+    warnings: tuple[str, ...] = ()
+    candidates: tuple[CandidateReport, ...] = field(default=())
+
+    def sample(self, t: np.ndarray | float) -> PlanSamples:
+        """Evaluate the plan at times ``t`` [s] (clipped to ``[0, duration_s]``)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return self.sample_phase(normalized_time(t, self.duration_s), t)
+
+    def sample_phase(self, tau: np.ndarray | float, t: np.ndarray | None = None) -> PlanSamples:
+        """Evaluate the plan at normalised times ``tau`` in ``[0, 1]`` (rates per second at
+        the nominal time law)."""
+        tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), 0.0, 1.0)
+        s = quintic(tau)
+        if self.duration_s > 0.0:
+            sdot = quintic_rate(tau) / self.duration_s
+        else:
+            sdot = np.zeros_like(tau)
+        p, dp = evaluate_path(self.path, s)
+        R_d = path_rotations(self.path, s)
+        x, dx, zr = reference_features(self.K, self.m_initial, self.n_i, self.path.w, R_d, p, dp)
+        t = tau * self.duration_s if t is None else t
+        return PlanSamples(t, s, x, dx * sdot[:, None, None], R_d, p, zr)
+
+
+def reference_features(K, m_initial, n_i, w, R_d, p, dp):
+    """Reference image points along a path and their derivative in ``s``.
+
+    ``q_j = H_d m_j = R_d^T m_j - (R_d^T p) c_j`` with ``c_j = n_i^T m_j``, and, because
+    ``R_d = Rot(u, s theta)`` commutes with ``[u]``, ``dq_j/ds = -w x q_j - (R_d^T dp) c_j``
+    with ``w = theta u``. Only 2D products over the stacked samples (cheap for many samples).
+
+    Parameters
+    ----------
+    K : (3, 3) intrinsics; m_initial : (N, 3) initial rays; n_i : (3,) plane normal in F_i.
+    w : (3,) or (S, 3) rotation per unit ``s``, ``theta u`` [rad].
+    R_d : (S, 3, 3) from :func:`path_rotations`; p, dp : (S, 3) from :func:`evaluate_path`.
+
+    Returns
+    -------
+    x_d : (S, N, 2) reference image points.
+    dx_d_ds : (S, N, 2) their derivative with respect to ``s``.
+    depth_ratio : (S, N) ``Z_j^d / d_i`` (positive when the point is in front of the camera).
+    """
+    S = R_d.shape[0]
+    c = m_initial @ n_i  # (N,)
+    Rt = np.swapaxes(R_d, 1, 2)
+    # columns: [m_1 ... m_N, p, dp] rotated back by R_d^T in one stacked product
+    V = np.concatenate([np.broadcast_to(m_initial.T, (S, 3, m_initial.shape[0])),
+                        p[:, :, None], dp[:, :, None]], axis=2)
+    RV = Rt @ V
+    q = RV[:, :, :-2] - RV[:, :, -2:-1] * c  # (S, 3, N)
+    Rdp = RV[:, :, -1:]
+    w = np.broadcast_to(np.asarray(w, dtype=float), (S, 3))[:, :, None]
+    q0, q1, q2 = q[:, 0], q[:, 1], q[:, 2]
+    dq0 = -(w[:, 1] * q2 - w[:, 2] * q1) - Rdp[:, 0] * c
+    dq1 = -(w[:, 2] * q0 - w[:, 0] * q2) - Rdp[:, 1] * c
+    dq2 = -(w[:, 0] * q1 - w[:, 1] * q0) - Rdp[:, 2] * c
+    mx, my = q0 / q2, q1 / q2
+    dmx, dmy = (dq0 - mx * dq2) / q2, (dq1 - my * dq2) / q2
+    x_d = np.stack([K[0, 0] * mx + K[0, 1] * my + K[0, 2], K[1, 1] * my + K[1, 2]], axis=-1)
+    dx = np.stack([K[0, 0] * dmx + K[0, 1] * dmy, K[1, 1] * dmy], axis=-1)
+    return x_d, dx, q2 / c
+
+
+def paper_preferred_family(path_screw: PathSpec, n_i: np.ndarray, R_fi: np.ndarray) -> str:
+    """The paper's own choice (Section IV): mirror if ``v_p . n_i > 0``; modification 2 if the
+    optical axis meets the plane at negative depth in the initial or the final view."""
+    v_p = path_screw.v_p
+    mirror = v_p is not None and float(v_p @ n_i) > 0.0 and not path_screw.linear
+    long = (n_i[2] <= 0.0 or (R_fi @ n_i)[2] <= 0.0) and path_screw.theta > 0.0
+    return {(False, False): "screw", (True, False): "mirrored", (False, True): "long",
+            (True, True): "long_mirrored"}[(mirror, long)]
+
+
+def _assess(K, bounds, m_i, n_i, specs, s_grid):
+    """Check every candidate on the grid at once (one stacked evaluation)."""
+    S = s_grid.size
+    evals = [evaluate_path(sp, s_grid) for sp in specs]
+    p = np.concatenate([e[0] for e in evals])
+    dp = np.concatenate([e[1] for e in evals])
+    R_d = np.concatenate([path_rotations(sp, s_grid) for sp in specs])
+    w = np.repeat(np.stack([sp.w for sp in specs]), S, axis=0)
+    x, _, zr = reference_features(K, m_i, n_i, w, R_d, p, dp)
+    C = len(specs)
+    if bounds is not None:
+        margins = bounds_margin(x, bounds).reshape(C, -1).min(axis=1)
+    else:
+        margins = np.full(C, np.inf)
+    min_z = zr.reshape(C, -1).min(axis=1)
+    min_plane = (1.0 - p @ n_i).reshape(C, S).min(axis=1)  # camera-to-plane distance / d_i
+    reports = []
+    for k, sp in enumerate(specs):
+        why = ""
+        if min_z[k] <= 0.0:
+            why = "puts a point behind the camera"
+        elif min_plane[k] <= 0.0:
+            why = "crosses the target plane"
+        reports.append(CandidateReport(sp.family, not why, float(margins[k]), float(min_z[k]),
+                                       float(min_plane[k]), why))
+    return reports, [e[1] for e in evals]
+
+
+def _duration(spec: PathSpec, dp_grid, tau_grid, limits: PlanLimits) -> float:
+    if limits.duration_s is not None:
+        return float(limits.duration_s)
+    frac = limits.speed_fraction
+    t_ang = QUINTIC_PEAK_RATE * spec.theta / (frac * limits.max_angular_speed_radps)
+    lin = np.linalg.norm(dp_grid, axis=1) * quintic_rate(tau_grid)
+    t_lin = limits.distance_guess_m * float(np.max(lin)) / (frac * limits.max_linear_speed_mps)
+    if spec.theta == 0.0 and not np.any(spec.tau):
+        return 0.0
+    return max(limits.min_duration_s, t_ang, t_lin)
+
+
+def plan_image_trajectory(
+    K: np.ndarray,
+    m_initial: np.ndarray,
+    R_if: np.ndarray,
+    tau: np.ndarray,
+    n_i: np.ndarray,
+    *,
+    image_bounds: np.ndarray | None = None,
+    limits: PlanLimits | None = None,
+    families: tuple[str, ...] = PATH_FAMILIES,
+    policy: str = "margin",
+    grid_size: int = 61,
+) -> ImagePlan:
+    """Plan the reference image trajectory of a positioning task.
+
+    Parameters
+    ----------
+    K : (3, 3) intrinsics (the ones the controller believes).
+    m_initial : (N, 3) normalised rays ``K^{-1} p~`` of the initial image.
+    R_if : (3, 3) orientation of the desired camera frame in the initial one.
+    tau : (3,) scaled desired camera centre ``t_if / d_i`` in ``F_i``.
+    n_i : (3,) unit plane normal in ``F_i`` (pointing into the object).
+    image_bounds : (2, 2) ``[[u_min, u_max], [v_min, v_max]]`` or ``None`` (no image check).
+    limits : velocity bounds and timing; defaults to :class:`PlanLimits()`.
+    families : candidate path families to consider.
+    policy : ``"margin"`` picks the feasible candidate with the largest image margin;
+        ``"paper"`` takes the paper's rule when feasible and inside the image, else falls back
+        to ``"margin"``.
+    grid_size : number of path samples on which candidates are checked.
+
+    Returns
+    -------
+    ImagePlan
+
+    Raises
+    ------
+    PlanningError
+        When every candidate puts a point behind the camera or crosses the target plane.
+    """
+    limits = limits or PlanLimits()
+    if policy not in ("margin", "paper"):
+        raise ValueError(f"policy must be 'margin' or 'paper', got {policy!r}")
+    K = np.asarray(K, dtype=float)
+    m_i = np.asarray(m_initial, dtype=float)
+    n_i = np.asarray(n_i, dtype=float)
+    tau = np.asarray(tau, dtype=float)
+    bounds = None if image_bounds is None else np.asarray(image_bounds, dtype=float)
+    u, theta = axis_angle_from_rotation(R_if)
+    tau_grid = np.linspace(0.0, 1.0, grid_size)
+    s_grid = quintic(tau_grid)
+
+    specs = [spec for fam in families if (spec := make_path(fam, u, theta, tau)) is not None]
+    if np.linalg.norm(tau) == 0.0:  # pure rotation: translation families coincide
+        specs = [sp for sp in specs if sp.family in ("screw", "long")] or specs
+    if theta == 0.0:  # pure translation: only the straight line exists
+        specs = [sp for sp in specs if sp.linear][:1] or specs
+    reports, dps = _assess(K, bounds, m_i, n_i, specs, s_grid)
+    feasible = [k for k, r in enumerate(reports) if r.feasible]
+    if not feasible:
+        detail = "; ".join(f"{r.family}: {r.rejected_because}" for r in reports)
+        raise PlanningError(f"no feasible camera path: {detail}")
+
+    screw = make_path("screw", u, theta, tau)
+    paper = paper_preferred_family(screw, n_i, R_if.T) if theta > 0.0 else "straight"
+    best = max(feasible, key=lambda k: reports[k].image_margin)
+    why = "largest image margin"
+    if policy == "paper":
+        names = [reports[k].family for k in feasible]
+        if paper in names and reports[feasible[names.index(paper)]].image_margin >= 0.0:
+            best, why = feasible[names.index(paper)], "the paper's rule"
+    chosen = reports[best]
+    warnings = []
+    if bounds is not None and chosen.image_margin < 0.0:
+        warnings.append(
+            f"no candidate keeps every point inside the image bounds "
+            f"(best margin {chosen.image_margin:.3g} image units, path {chosen.family})"
+        )
+    rejected = [f"{r.family} ({r.rejected_because})" for r in reports if not r.feasible]
+    reason = (
+        f"{why} ({chosen.image_margin:.3g} image units) among {len(feasible)} feasible "
+        f"candidates; the paper's rule gives '{paper}'"
+        + (f"; rejected: {', '.join(rejected)}" if rejected else "")
+    )
+    spec = specs[best]
+    duration = _duration(spec, dps[best], tau_grid, limits)
+    return ImagePlan(
+        K=K,
+        image_bounds=bounds,
+        m_initial=m_i,
+        n_i=n_i,
+        path=spec,
+        duration_s=duration,
+        variant=spec.family,
+        reason=reason,
+        warnings=tuple(warnings),
+        candidates=tuple(reports),
+    )

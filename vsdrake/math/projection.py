@@ -1,0 +1,221 @@
+"""Pinhole projection, interaction matrix and field-of-view checks (numpy only).
+
+Image coordinates are the ones the intrinsic matrix ``K`` defines: ``p~ = K [X/Z, Y/Z, 1]^T``.
+That is pixels for a real ``K`` and metres on the sensor for the paper's ``K = diag(f, f, 1)``.
+Normalised rays are ``m = K^{-1} p~ = [X/Z, Y/Z, 1]``. Twists are in Drake's order
+``V = [omega; v]`` expressed in the camera frame C (z forward, x right, y down).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "validate_intrinsics",
+    "validate_image_points",
+    "validate_target_points",
+    "points_in_camera",
+    "project",
+    "normalize",
+    "denormalize",
+    "interaction_matrix",
+    "interaction_matrix_normalized",
+    "inside_bounds",
+    "bounds_margin",
+    "paper_intrinsics",
+]
+
+
+def paper_intrinsics(f: float = 0.01) -> np.ndarray:
+    """The paper's metric intrinsics ``K = diag(f, f, 1)`` (image coordinates in metres)."""
+    return np.diag([f, f, 1.0])
+
+
+def validate_intrinsics(K: np.ndarray, name: str = "K") -> np.ndarray:
+    """Return ``K`` as a float (3, 3) array or raise ``ValueError``.
+
+    ``K`` must be finite, upper triangular with ``K[2, 2] = 1`` and positive focal lengths
+    ``K[0, 0] > 0``, ``K[1, 1] > 0`` (hence non-singular).
+    """
+    K = np.asarray(K, dtype=float)
+    if K.shape != (3, 3):
+        raise ValueError(f"{name}: expected a 3x3 intrinsic matrix, got shape {K.shape}")
+    if not np.all(np.isfinite(K)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    scale = max(abs(K[0, 0]), abs(K[1, 1]), 1.0)
+    if abs(K[1, 0]) + abs(K[2, 0]) + abs(K[2, 1]) > 1e-12 * scale:
+        raise ValueError(f"{name}: must be upper triangular, got {K.tolist()}")
+    if abs(K[2, 2] - 1.0) > 1e-12:
+        raise ValueError(f"{name}: K[2, 2] must be 1, got {K[2, 2]}")
+    if not (K[0, 0] > 0.0 and K[1, 1] > 0.0):
+        raise ValueError(f"{name}: singular or negative focal lengths {K[0, 0]}, {K[1, 1]}")
+    return K
+
+
+def validate_image_points(p: np.ndarray, name: str = "image points", min_points: int = 4):
+    """Return image points as a float (N, 2) array, N >= ``min_points``, or raise."""
+    p = np.asarray(p, dtype=float)
+    if p.ndim == 1 and p.size % 2 == 0:
+        p = p.reshape(-1, 2)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"{name}: expected shape (N, 2), got {p.shape}")
+    if p.shape[0] < min_points:
+        raise ValueError(f"{name}: need at least {min_points} points, got {p.shape[0]}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    return p
+
+
+def validate_target_points(points_O: np.ndarray, name: str = "points_O") -> np.ndarray:
+    """Check a planar target: (N >= 4, 3), finite, coplanar, no three points collinear.
+
+    Tolerances are relative to the target size (1e-9 for coplanarity, 1e-6 for collinearity).
+    """
+    P = np.asarray(points_O, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"{name}: expected shape (N, 3), got {P.shape}")
+    if P.shape[0] < 4:
+        raise ValueError(f"{name}: need at least 4 points, got {P.shape[0]}")
+    if not np.all(np.isfinite(P)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    c = P.mean(axis=0)
+    size = float(np.max(np.linalg.norm(P - c, axis=1)))
+    if size <= 0.0:
+        raise ValueError(f"{name}: all points coincide")
+    sv = np.linalg.svd((P - c) / size, compute_uv=False)
+    if sv[2] > 1e-9 * np.sqrt(P.shape[0]):
+        raise ValueError(f"{name}: points are not coplanar (out-of-plane singular value {sv[2]:.3g})")
+    n = P.shape[0]
+    for a in range(n):
+        for b in range(a + 1, n):
+            for d in range(b + 1, n):
+                area = np.linalg.norm(np.cross(P[b] - P[a], P[d] - P[a])) / size**2
+                if area < 1e-6:
+                    raise ValueError(
+                        f"{name}: points {a}, {b}, {d} are collinear or repeated"
+                    )
+    return P
+
+
+def points_in_camera(X_OC: np.ndarray, points_O: np.ndarray) -> np.ndarray:
+    """Target points in the camera frame, ``p_CP = X_CO p_OP``.
+
+    Parameters
+    ----------
+    X_OC : (4, 4) camera pose in the object frame.
+    points_O : (N, 3) points in the object frame [m].
+
+    Returns
+    -------
+    (N, 3) points in C [m].
+    """
+    R = X_OC[:3, :3]
+    return (np.asarray(points_O, dtype=float) - X_OC[:3, 3]) @ R
+
+
+def project(K: np.ndarray, p_CP: np.ndarray) -> np.ndarray:
+    """Project camera-frame points to image coordinates.
+
+    Parameters
+    ----------
+    K : (3, 3) intrinsics.
+    p_CP : (..., N, 3) points in C with Z != 0 [m].
+
+    Returns
+    -------
+    (..., N, 2) image points in K's coordinates. Points with Z <= 0 project too (the caller
+    checks depth); Z == 0 raises ``ValueError``.
+    """
+    p_CP = np.asarray(p_CP, dtype=float)
+    Z = p_CP[..., 2:3]
+    if np.any(Z == 0.0):
+        raise ValueError("project: a point lies in the camera's focal plane (Z = 0)")
+    m = p_CP[..., :2] / Z
+    return denormalize(K, m)
+
+
+def normalize(K: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Image points (..., 2) to normalised coordinates ``K^{-1} p~`` (..., 2)."""
+    p = np.asarray(p, dtype=float)
+    y = (p[..., 1] - K[1, 2]) / K[1, 1]
+    x = (p[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+    return np.stack([x, y], axis=-1)
+
+
+def denormalize(K: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Normalised coordinates (..., 2) to image points ``K [x, y, 1]`` (..., 2)."""
+    m = np.asarray(m, dtype=float)
+    u = K[0, 0] * m[..., 0] + K[0, 1] * m[..., 1] + K[0, 2]
+    v = K[1, 1] * m[..., 1] + K[1, 2]
+    return np.stack([u, v], axis=-1)
+
+
+def interaction_matrix_normalized(m: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """Interaction matrix of normalised points, columns in Drake order ``[omega; v]``.
+
+    ``d/dt [x, y] = L [omega; v]`` for a static point seen by a camera with body twist
+    ``[omega; v]`` (expressed in C). Per point::
+
+        L = [[ x y, -(1 + x^2),  y,  -1/Z,    0, x/Z],
+             [1 + y^2,   -x y, -x,     0, -1/Z, y/Z]]
+
+    Parameters
+    ----------
+    m : (N, 2) normalised image points.
+    Z : (N,) depths along the optical axis [m].
+
+    Returns
+    -------
+    (2N, 6) array.
+    """
+    m = np.asarray(m, dtype=float)
+    x, y = m[:, 0], m[:, 1]
+    iz = 1.0 / np.asarray(Z, dtype=float)
+    n = m.shape[0]
+    L = np.zeros((n, 2, 6))
+    L[:, 0, 0] = x * y
+    L[:, 0, 1] = -(1.0 + x * x)
+    L[:, 0, 2] = y
+    L[:, 0, 3] = -iz
+    L[:, 0, 5] = x * iz
+    L[:, 1, 0] = 1.0 + y * y
+    L[:, 1, 1] = -x * y
+    L[:, 1, 2] = -x
+    L[:, 1, 4] = -iz
+    L[:, 1, 5] = y * iz
+    return L.reshape(2 * n, 6)
+
+
+def interaction_matrix(K: np.ndarray, p: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """Interaction matrix in K's image coordinates, ``d/dt p = J [omega; v]``.
+
+    For ``K = diag(f, f, 1)`` its rows are the paper's Section V block (with the columns
+    reordered to Drake's ``[omega; v]``).
+
+    Parameters
+    ----------
+    K : (3, 3) intrinsics.
+    p : (N, 2) image points.
+    Z : (N,) depths [m].
+
+    Returns
+    -------
+    (2N, 6) array.
+    """
+    L = interaction_matrix_normalized(normalize(K, p), Z).reshape(-1, 2, 6)
+    K2 = K[:2, :2]
+    return np.einsum("ij,njk->nik", K2, L).reshape(-1, 6)
+
+
+def inside_bounds(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
+    """Boolean (...,) mask of image points (..., 2) inside ``[[u_min, u_max], [v_min, v_max]]``."""
+    return bounds_margin(p, image_bounds) >= 0.0
+
+
+def bounds_margin(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
+    """Signed distance (...,) of image points to the image border (negative outside)."""
+    b = np.asarray(image_bounds, dtype=float)
+    p = np.asarray(p, dtype=float)
+    du = np.minimum(p[..., 0] - b[0, 0], b[0, 1] - p[..., 0])
+    dv = np.minimum(p[..., 1] - b[1, 0], b[1, 1] - p[..., 1])
+    return np.minimum(du, dv)

@@ -1,0 +1,207 @@
+"""The adaptive IBVS controller as pure functions: configuration, state and one frame's update.
+
+One call of :func:`servo_step` is what the controller does at each camera frame (period ``T``):
+
+1. validate the measured features ``x`` (NaN/inf are rejected with a message);
+2. depth estimates ``Z^`` by the chosen mode (``plane`` = law L2, ``point`` = law L1, ``true``
+   = oracle depths, ``constant`` = desired-view depths from the scaled reconstruction);
+3. ``J^ = J(x, Z^)``, ``V = J^+ (beta x_d_dot + k (x_d - x))`` within the velocity bounds, where
+   ``beta`` slows the reference when the bounds would be exceeded;
+4. the observer's prediction for the next frame under the new twist.
+
+Used unchanged by the Drake controller system and by the plain numpy baseline loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import depth as dep
+from .control import bounded_twist, damped_pinv
+from .homography import depth_ratios, euclidean_homography
+from .projection import interaction_matrix, normalize
+
+__all__ = ["DEPTH_MODES", "ControllerConfig", "ServoModel", "ServoState", "initial_state",
+           "servo_step"]
+
+DEPTH_MODES = ("plane", "point", "true", "constant")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of the adaptive IBVS controller.
+
+    Attributes
+    ----------
+    period_s : camera/control period ``T`` [s] (25 Hz by default).
+    gain : feedback gain ``k`` [1/s].
+    feedforward : use the planned image rates ``x_d_dot``.
+    max_linear_speed_mps, max_angular_speed_radps : the robot's velocity bounds.
+    depth_mode : one of :data:`DEPTH_MODES`; ``true`` is an oracle for comparison only.
+    distance_guess_m : prior ``d^_i`` of the distance from the initial camera to the plane.
+    observer : gains of the depth observers.
+    rcond, damping : pseudo-inverse settings (see :func:`~vsdrake.math.control.damped_pinv`).
+    beta_ramp_s : a slowed reference regains full speed over at least this time [s].
+    """
+
+    period_s: float = 0.04
+    gain: float = 2.0
+    feedforward: bool = True
+    max_linear_speed_mps: float = 1.0
+    max_angular_speed_radps: float = 1.0
+    depth_mode: str = "plane"
+    distance_guess_m: float = 1.0
+    observer: dep.ObserverGains = field(default_factory=dep.ObserverGains)
+    rcond: float = 1e-9
+    damping: float = 0.0
+    beta_ramp_s: float = 0.5
+
+    def __post_init__(self):
+        for key in ("period_s", "gain", "max_linear_speed_mps", "max_angular_speed_radps",
+                    "distance_guess_m", "beta_ramp_s"):
+            value = getattr(self, key)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ValueError(f"ControllerConfig.{key} must be a positive number, got {value}")
+        if self.depth_mode not in DEPTH_MODES:
+            raise ValueError(f"depth_mode must be one of {DEPTH_MODES}, got {self.depth_mode!r}")
+        if self.damping < 0.0 or self.rcond < 0.0:
+            raise ValueError("ControllerConfig.damping and rcond must be >= 0")
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """What the controller knows: images and the scaled reconstruction, never ground truth.
+
+    Attributes
+    ----------
+    K : (3, 3) intrinsics the controller believes.
+    p_initial : (N, 2) initial image; m_initial : (N, 3) its normalised rays.
+    n_i : (3,) plane normal in the initial camera frame (from the homography decomposition).
+    zeta_desired : (N,) desired-view depth ratios ``Z_j^f / d_i`` (for the ``constant`` mode).
+    """
+
+    K: np.ndarray
+    p_initial: np.ndarray
+    m_initial: np.ndarray
+    n_i: np.ndarray
+    zeta_desired: np.ndarray
+
+    @property
+    def num_points(self) -> int:
+        return self.p_initial.shape[0]
+
+    @classmethod
+    def from_views(cls, K, p_initial, n_i, H_if) -> ServoModel:
+        """Build from the initial image, the plane normal and the homography initial -> desired."""
+        p_initial = np.asarray(p_initial, dtype=float)
+        m = np.column_stack([normalize(K, p_initial), np.ones(len(p_initial))])
+        return cls(np.asarray(K, float), p_initial, m, np.asarray(n_i, float),
+                   depth_ratios(H_if, m, n_i))
+
+
+@dataclass(frozen=True)
+class ServoState:
+    """Discrete state of the controller between two frames.
+
+    Attributes
+    ----------
+    V_WC_C : (6,) twist command ``[omega; v]`` held over the next frame.
+    time_scale : ``beta`` in ``[0, 1]``, the rate at which the reference advances.
+    theta_hat : estimate of ``1/d_i`` [1/m] (``plane`` mode; kept for the others).
+    rho_hat : (N,) per-point inverse depths [1/m] (``point`` mode).
+    s_hat : (N, 2) observer's predicted normalised features for the next frame.
+    depth_estimate : (N,) depths used at the last update [m].
+    """
+
+    V_WC_C: np.ndarray
+    time_scale: float
+    theta_hat: float
+    rho_hat: np.ndarray
+    s_hat: np.ndarray
+    depth_estimate: np.ndarray
+
+
+def initial_state(model: ServoModel, config: ControllerConfig) -> ServoState:
+    """State before the first frame: at rest, depths from the scaled reconstruction and ``d^_i``."""
+    c = model.m_initial @ model.n_i  # Z_j / d_i = 1 / c_j
+    d_hat = config.distance_guess_m
+    return ServoState(
+        V_WC_C=np.zeros(6),
+        time_scale=1.0,
+        theta_hat=1.0 / d_hat,
+        rho_hat=c / d_hat,
+        s_hat=model.m_initial[:, :2].copy(),
+        depth_estimate=d_hat / c,
+    )
+
+
+def servo_step(
+    model: ServoModel,
+    config: ControllerConfig,
+    state: ServoState,
+    features: np.ndarray,
+    features_desired: np.ndarray,
+    features_desired_dot: np.ndarray,
+    depth_true: np.ndarray | None = None,
+) -> ServoState:
+    """One frame of the adaptive IBVS controller (see the module docstring).
+
+    Parameters
+    ----------
+    model, config, state : the controller.
+    features, features_desired, features_desired_dot : (2N,) stacked ``[u1, v1, ...]``.
+    depth_true : (N,) true depths, needed only by the ``true`` (oracle) mode.
+
+    Returns
+    -------
+    The new :class:`ServoState`.
+
+    Raises
+    ------
+    ValueError
+        On NaN/inf measurements or references, or missing oracle depths.
+    """
+    x = np.asarray(features, dtype=float)
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"controller: measured features contain NaN or inf: {x.tolist()}")
+    if not (np.all(np.isfinite(features_desired)) and np.all(np.isfinite(features_desired_dot))):
+        raise ValueError("controller: reference features contain NaN or inf")
+    K, T, g = model.K, config.period_s, config.observer
+    p = x.reshape(-1, 2)
+    x_n = normalize(K, p)
+    mode = config.depth_mode
+    theta_hat, rho_hat = state.theta_hat, state.rho_hat
+    if mode == "plane":
+        zeta = depth_ratios(euclidean_homography(K, model.p_initial, p), model.m_initial, model.n_i)
+        theta_hat, innovation = dep.plane_correct(theta_hat, state.s_hat, x_n, zeta,
+                                                  state.V_WC_C, T, g)
+        Z = zeta / theta_hat
+    elif mode == "point":
+        rho_hat, innovation = dep.point_correct(rho_hat, state.s_hat, x_n, state.V_WC_C, T, g)
+        Z = 1.0 / rho_hat
+    elif mode == "true":
+        if depth_true is None:
+            raise ValueError("controller: depth_mode 'true' needs the true depths (oracle input)")
+        Z = np.asarray(depth_true, dtype=float)
+        innovation = x_n - state.s_hat
+    else:  # constant
+        Z = config.distance_guess_m * model.zeta_desired
+        innovation = x_n - state.s_hat
+
+    J_pinv = damped_pinv(interaction_matrix(K, p, Z), config.rcond, config.damping)
+    error = np.asarray(features_desired, dtype=float) - x
+    xd_dot = np.asarray(features_desired_dot, dtype=float) if config.feedforward else 0.0 * x
+    beta_cap = min(1.0, state.time_scale + T / config.beta_ramp_s)
+    V, beta = bounded_twist(J_pinv, error, xd_dot, config.gain, config.max_angular_speed_radps,
+                            config.max_linear_speed_mps, beta_cap)
+
+    if mode == "plane":
+        s_hat = dep.plane_predict(theta_hat, state.s_hat, innovation, x_n, zeta, V, T, g)
+    elif mode == "point":
+        rho_hat, s_hat = dep.point_predict(rho_hat, state.s_hat, innovation, x_n, V, T, g)
+    else:
+        s_hat = x_n
+    return replace(state, V_WC_C=V, time_scale=beta, theta_hat=theta_hat, rho_hat=rho_hat,
+                   s_hat=s_hat, depth_estimate=Z)

@@ -1,0 +1,127 @@
+"""A positioning task made ready to simulate: true geometry for the plant, images for the rest.
+
+:class:`Scenario` separates what only the plant and the metrics may know (poses, true K,
+target geometry) from what the planner and the controller see (:class:`Measurements`: the
+initial, desired and auxiliary images, and the intrinsics they *believe*).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .math.projection import points_in_camera, project, validate_intrinsics
+from .math.se3 import invert_pose, pose
+from .tasks import Task, TaskSuite
+
+__all__ = ["Measurements", "Scenario", "scenario_from_task"]
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """What a real system has before it moves: three images and the believed intrinsics.
+
+    Attributes
+    ----------
+    K : (3, 3) intrinsics the planner and controller believe (may differ from the true ones).
+    p_initial, p_desired, p_auxiliary : (N, 2) images of the target (image coordinates).
+    image_bounds : (2, 2) ``[[u_min, u_max], [v_min, v_max]]``.
+    """
+
+    K: np.ndarray
+    p_initial: np.ndarray
+    p_desired: np.ndarray
+    p_auxiliary: np.ndarray
+    image_bounds: np.ndarray
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One task with everything needed to build and judge a closed loop.
+
+    Attributes
+    ----------
+    name : task name.
+    K_true : (3, 3) the camera's true intrinsics (used by the camera projection only).
+    points_O : (N, 3) target points in the object frame [m].
+    X_WO : (4, 4) target pose in the world.
+    X_WC_initial, X_WC_desired : (4, 4) true initial and desired camera poses (plant, metrics).
+    measurements : what the planner and controller see.
+    noise_std : image noise (image units) of every measurement; seed : its seed.
+    """
+
+    name: str
+    K_true: np.ndarray
+    points_O: np.ndarray
+    X_WO: np.ndarray
+    X_WC_initial: np.ndarray
+    X_WC_desired: np.ndarray
+    measurements: Measurements
+    noise_std: float = 0.0
+    seed: int = 0
+
+    @property
+    def X_OC_desired(self) -> np.ndarray:
+        return invert_pose(self.X_WO) @ self.X_WC_desired
+
+    @property
+    def image_bounds(self) -> np.ndarray:
+        return self.measurements.image_bounds
+
+
+def _image(K, X_OC, points_O, noise_std, rng):
+    p_C = points_in_camera(X_OC, points_O)
+    if np.any(p_C[:, 2] <= 0.0):
+        raise ValueError("a target point is behind the camera")
+    p = project(K, p_C)
+    return p + rng.normal(0.0, noise_std, p.shape) if noise_std > 0.0 else p
+
+
+def scenario_from_task(
+    suite: TaskSuite,
+    task: Task,
+    *,
+    X_WO: np.ndarray | None = None,
+    K_believed: np.ndarray | None = None,
+    noise_std: float = 0.0,
+    seed: int = 0,
+) -> Scenario:
+    """Synthesise the three images of ``task`` and package the scenario.
+
+    Parameters
+    ----------
+    suite, task : the task and the file it comes from (camera, target).
+    X_WO : target pose in the world; defaults to the task's ``X_WO`` or the identity.
+    K_believed : intrinsics the planner/controller use (calibration error); defaults to the
+        true ones.
+    noise_std : std of the image noise (image units) added to the three planning images (and,
+        in the loop, to every frame); seed : its seed.
+    """
+    camera = suite.camera_for(task)
+    K_true = validate_intrinsics(camera.K)
+    K_hat = K_true if K_believed is None else validate_intrinsics(K_believed, "K_believed")
+    if X_WO is None:
+        X_WO = task.X_WO if task.X_WO is not None else np.eye(4)
+    X_WO = np.asarray(X_WO, dtype=float)
+    rng = np.random.default_rng([int(seed), 7919])
+    X_OC_aux = task.X_OC_initial @ pose(np.eye(3), np.asarray(task.auxiliary_offset_C, float))
+    views = []
+    for label, X_OC in (("initial", task.X_OC_initial), ("desired", task.X_OC_desired),
+                        ("auxiliary", X_OC_aux)):
+        try:
+            views.append(_image(K_true, X_OC, suite.points_O, noise_std, rng))
+        except ValueError as err:
+            raise ValueError(f"task {task.name!r}: {label} view: {err}") from None
+    meas = Measurements(K_hat, *views, np.asarray(camera.image_bounds, dtype=float))
+    return Scenario(
+        name=task.name,
+        K_true=K_true,
+        points_O=np.asarray(suite.points_O, dtype=float),
+        X_WO=X_WO,
+        X_WC_initial=X_WO @ task.X_OC_initial,
+        X_WC_desired=X_WO @ task.X_OC_desired,
+        measurements=meas,
+        noise_std=float(noise_std),
+        seed=int(seed),
+    )

@@ -1,0 +1,175 @@
+"""Simulate a built closed loop with Drake's ``Simulator`` and turn its logs into a record.
+
+The simulation stops at the plan's end plus a settling time, or earlier when
+
+- a target point goes behind the camera (status ``target_lost``);
+- a point leaves the image and ``on_leave_image == "stop"`` (status ``target_lost``);
+- the image error has stayed below ``image_tolerance`` at rest after the plan ended (the
+  run is over; the status is then judged from the true final pose by the metrics).
+
+A controller exception (e.g. NaN measurements) ends the run with status ``error``; the logs
+up to that point are kept in the record either way.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import EventStatus
+
+from .analysis import SimulationRecord
+
+__all__ = ["RunOptions", "simulate"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How long and how a closed loop is simulated.
+
+    Attributes
+    ----------
+    settle_time_s : simulated time allowed after the plan's end [s].
+    max_time_s : hard limit of the simulated time [s] (None: plan duration + settle time).
+    image_tolerance : early stop when every point is within this normalised image distance
+        (``|K^{-1}`` error``|``, i.e. radians of view angle) of its reference after the plan...
+    hold_time_s : ... for this long [s].
+    on_leave_image : ``"stop"`` (a point outside the image bounds loses the target) or
+        ``"continue"`` (an idealised unbounded sensor; ``left_image`` is still reported).
+    integrator : Drake integrator name (``ResetIntegratorFromFlags``).
+    accuracy : integrator target accuracy (error-controlled integrators).
+    """
+
+    settle_time_s: float = 8.0
+    max_time_s: float | None = None
+    image_tolerance: float = 2e-7
+    hold_time_s: float = 0.2
+    on_leave_image: str = "stop"
+    integrator: str = "runge_kutta3"
+    accuracy: float = 1e-8
+
+    def __post_init__(self):
+        if self.on_leave_image not in ("stop", "continue"):
+            raise ValueError(f"on_leave_image must be 'stop' or 'continue', got "
+                             f"{self.on_leave_image!r}")
+        if not self.settle_time_s >= 0.0 or not self.image_tolerance > 0.0:
+            raise ValueError("settle_time_s must be >= 0 and image_tolerance > 0")
+
+
+class _Monitor:
+    """Checks the loop after every step; remembers why it stopped."""
+
+    def __init__(self, loop, options: RunOptions):
+        s = loop.systems
+        self.loop, self.options = loop, options
+        self.camera, self.controller = s["camera"], s["controller"]
+        self.reference = loop.loggers["plan_phase"]
+        self.phase_port = (s["reference"].GetOutputPort("plan_phase") if "reference" in s
+                           else None)
+        K = loop.config and loop.scenario.measurements.K
+        self.scale = 1.0 / min(K[0, 0], K[1, 1])
+        self.reason, self.status, self.quiet_since = "", "", None
+        self.started = False
+
+    def __call__(self, root_context) -> EventStatus:
+        d = self.loop.diagram
+        cam_ctx = self.camera.GetMyContextFromRoot(root_context)
+        depth = self.camera.GetOutputPort("depth").Eval(cam_ctx)
+        t = root_context.get_time()
+        if np.any(depth <= 0.0):
+            self.status, self.reason = "target_lost", f"a point went behind the camera at t={t:.3f} s"
+            return EventStatus.ReachedTermination(d, self.reason)
+        if self.options.on_leave_image == "stop":
+            visible = self.camera.GetOutputPort("visible").Eval(cam_ctx)
+            if np.any(visible < 0.5):
+                self.status = "target_lost"
+                self.reason = f"point(s) {np.flatnonzero(visible < 0.5).tolist()} left the " \
+                              f"image at t={t:.3f} s"
+                return EventStatus.ReachedTermination(d, self.reason)
+        phase = 1.0
+        if self.phase_port is not None:
+            ref = self.loop.systems["reference"]
+            phase = self.phase_port.Eval(ref.GetMyContextFromRoot(root_context))[0]
+        if phase >= 1.0:
+            ctrl_ctx = self.controller.GetMyContextFromRoot(root_context)
+            err = self.controller.GetOutputPort("feature_error").Eval(ctrl_ctx)
+            if np.max(np.abs(err)) * self.scale < self.options.image_tolerance and t > 0.0:
+                self.quiet_since = t if self.quiet_since is None else self.quiet_since
+                if t - self.quiet_since >= self.options.hold_time_s:
+                    self.reason = f"image error below tolerance since t={self.quiet_since:.3f} s"
+                    return EventStatus.ReachedTermination(d, self.reason)
+            else:
+                self.quiet_since = None
+        return EventStatus.Succeeded()
+
+
+def _record(loop, context, info) -> SimulationRecord:
+    logs = {}
+    t = None
+    for name, logger in loop.loggers.items():
+        lg = logger.FindLog(context)
+        logs[name] = lg.data().T.copy()
+        t = lg.sample_times().copy() if t is None else t
+    n = min(len(v) for v in logs.values())
+    return SimulationRecord(t=t[:n], info=info, **{k: v[:n] for k, v in logs.items()})
+
+
+def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
+    """Run a :class:`~diagrams.servo_loops.ServoLoop` and return its record.
+
+    The record's ``info`` has the task geometry, the plan summary, ``status`` (``""`` for a
+    normal end, ``target_lost`` or ``error``), ``message`` and timing.
+    """
+    options = options or RunOptions()
+    sc, cfg = loop.scenario, loop.config
+    duration = loop.plan.duration_s if loop.plan is not None else 0.0
+    t_end = options.max_time_s if options.max_time_s is not None else duration + \
+        options.settle_time_s
+    simulator = Simulator(loop.diagram)
+    ResetIntegratorFromFlags(simulator, options.integrator, cfg.period_s)
+    integrator = simulator.get_mutable_integrator()
+    if not integrator.get_fixed_step_mode():
+        integrator.set_target_accuracy(options.accuracy)
+    monitor = _Monitor(loop, options)
+    simulator.set_monitor(monitor)
+    status, message = "", ""
+    wall0 = time.perf_counter()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(t_end)
+        status, message = monitor.status, monitor.reason
+    except Exception as err:  # noqa: BLE001 - any failure is reported, logs are kept
+        status, message = "error", f"{type(err).__name__}: {err}"
+        log.warning("%s: simulation stopped: %s", sc.name, message)
+    wall = time.perf_counter() - wall0
+    context = simulator.get_context()
+    info = {
+        "name": sc.name,
+        "method": loop.method,
+        "status": status,
+        "message": message or monitor.reason,
+        "K_true": sc.K_true.tolist(),
+        "K": sc.measurements.K.tolist(),
+        "image_bounds": sc.image_bounds.tolist(),
+        "points_O": sc.points_O.tolist(),
+        "X_WO": sc.X_WO.tolist(),
+        "X_OC_desired": sc.X_OC_desired.tolist(),
+        "X_WC_initial": sc.X_WC_initial.tolist(),
+        "p_desired": sc.measurements.p_desired.tolist(),
+        "period_s": cfg.period_s,
+        "depth_mode": cfg.depth_mode,
+        "distance_guess_m": cfg.distance_guess_m,
+        "plan_variant": loop.plan.variant if loop.plan is not None else None,
+        "plan_reason": loop.plan.reason if loop.plan is not None else None,
+        "plan_duration_s": duration,
+        "plan_warnings": list(loop.plan.warnings) if loop.plan is not None else [],
+        "n_i": loop.decomposition.solution.n.tolist(),
+        "wall_time_s": wall,
+        "control_steps": int(round(context.get_time() / cfg.period_s)) + 1,
+    }
+    return _record(loop, context, info)

@@ -1,0 +1,1 @@
+"""Drake LeafSystems of vsdrake: thin wrappers over :mod:`vsdrake.math`."""

@@ -1,0 +1,92 @@
+"""Pinhole camera observing the target points (the image measurement)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from ..math.projection import inside_bounds, validate_intrinsics, validate_target_points
+from ..math.se3 import invert_pose
+
+__all__ = ["CameraProjection"]
+
+
+class CameraProjection(LeafSystem):
+    """Projects the target points into the image from the camera pose.
+
+    .. pydrake_system::
+
+        name: CameraProjection
+        input_ports:
+        - X_WC
+        output_ports:
+        - features
+        - depth
+        - visible
+
+    - ``X_WC`` (abstract ``RigidTransform``): camera pose in the world.
+    - ``features`` (2N): measured image points ``[u1, v1, ...]`` in the true K's coordinates,
+      plus optional Gaussian noise (deterministic per camera frame ``round(t / period)``).
+    - ``depth`` (N): true depths ``Z`` along the optical axis [m] — ground truth, for metrics
+      and oracle modes only.
+    - ``visible`` (N): 1 when the point is in front of the camera and inside the image bounds.
+
+    Parameters
+    ----------
+    K : (3, 3) true intrinsics. points_O : (N, 3) target points in the object frame [m].
+    X_WO : (4, 4) target pose in the world. image_bounds : (2, 2) image bounds.
+    noise_std : std of the image noise (image units). seed : noise seed.
+    period_s : camera frame period [s] (indexes the noise samples).
+    """
+
+    def __init__(self, K, points_O, X_WO, image_bounds, *, noise_std=0.0, seed=0, period_s=0.04):
+        super().__init__()
+        self._K = validate_intrinsics(K)
+        P = validate_target_points(points_O)
+        self._P_W = (np.asarray(X_WO, float)[:3, :3] @ P.T).T + np.asarray(X_WO, float)[:3, 3]
+        self._bounds = np.asarray(image_bounds, dtype=float)
+        if noise_std < 0.0 or not np.isfinite(noise_std):
+            raise ValueError(f"noise_std must be >= 0, got {noise_std}")
+        if not period_s > 0.0:
+            raise ValueError(f"period_s must be > 0, got {period_s}")
+        self._noise_std, self._seed, self._period = float(noise_std), int(seed), float(period_s)
+        n = len(P)
+        self._pose = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self.DeclareVectorOutputPort("features", 2 * n, self._calc_features)
+        self.DeclareVectorOutputPort("depth", n, self._calc_depth)
+        self.DeclareVectorOutputPort("visible", n, self._calc_visible)
+
+    @property
+    def num_points(self) -> int:
+        return self._P_W.shape[0]
+
+    def _points_C(self, context) -> np.ndarray:
+        X_CW = invert_pose(self._pose.Eval(context).GetAsMatrix4())
+        return self._P_W @ X_CW[:3, :3].T + X_CW[:3, 3]
+
+    def _image(self, p_C: np.ndarray) -> np.ndarray:
+        Z = p_C[:, 2]
+        Z = np.where(np.abs(Z) < 1e-12, 1e-12, Z)  # a point in the focal plane: no NaN
+        m = p_C[:, :2] / Z[:, None]
+        K = self._K
+        return np.column_stack(
+            [K[0, 0] * m[:, 0] + K[0, 1] * m[:, 1] + K[0, 2], K[1, 1] * m[:, 1] + K[1, 2]]
+        )
+
+    def _calc_features(self, context, output):
+        p = self._image(self._points_C(context)).ravel()
+        if self._noise_std > 0.0:
+            frame = int(round(context.get_time() / self._period))
+            rng = np.random.default_rng([self._seed, frame])
+            p = p + rng.normal(0.0, self._noise_std, p.shape)
+        output.SetFromVector(p)
+
+    def _calc_depth(self, context, output):
+        output.SetFromVector(self._points_C(context)[:, 2])
+
+    def _calc_visible(self, context, output):
+        p_C = self._points_C(context)
+        ok = (p_C[:, 2] > 0.0) & inside_bounds(self._image(p_C), self._bounds)
+        output.SetFromVector(ok.astype(float))

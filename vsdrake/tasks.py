@@ -1,0 +1,498 @@
+"""Task files: camera, planar target and start/goal camera poses (numpy + pyyaml only).
+
+The format is the contract of ``/work/shared/design/interfaces.md``; JSON (``.json``) and YAML
+(``.yaml``/``.yml``) hold the same structure::
+
+    camera:  {K: 3x3, image_bounds: [[u_min, u_max], [v_min, v_max]]}
+    target:  {points_O: N x 3}            # N >= 4, coplanar, no 3 collinear [m]
+    tasks:   [{name, X_OC_initial: 4x4, X_OC_desired: 4x4,
+               auxiliary_offset_C: 3      # optional, see DEFAULT_AUXILIARY_OFFSET_FRACTION
+               X_WO: 4x4                  # optional: target pose in the world (arm plants)
+               camera: {K, image_bounds}  # optional: per-task override of the file's camera
+               ...}]                      # any other task key is kept verbatim in Task.extra
+    meta:    {...}                        # optional, free-form (description, generator, ...)
+
+Any other top-level key is kept verbatim in ``TaskSuite.extra``; unknown keys inside ``camera``
+and ``target`` are rejected (they are most likely typos). ``X_OC`` is the camera pose in the
+object frame, ``p_O = R p_C + t``; the object frame's z axis points into the target plane.
+
+Everything is validated when a :class:`TaskSuite` is built (also when built in code), and a
+malformed file raises :class:`TaskFileError` naming the task and the key, e.g.
+``task 'paper_sim1': X_OC_initial: last row must be [0, 0, 0, 1], got [...]``.
+:func:`dump_tasks` writes resolved defaults explicitly, so ``load(dump(s)) == s`` exactly
+(floats are written with ``repr``, which round-trips in JSON and YAML).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import dataclasses
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from vsdrake.math import projection, se3
+
+__all__ = [
+    "DEFAULT_AUXILIARY_OFFSET_FRACTION",
+    "CameraModel",
+    "Task",
+    "TaskFileError",
+    "TaskSuite",
+    "Views",
+    "default_auxiliary_offset_C",
+    "dump_tasks",
+    "load_tasks",
+    "save_tasks",
+    "started_outside_image",
+    "synthesize_views",
+]
+
+#: Default ``auxiliary_offset_C``: this fraction of the distance from the initial camera centre
+#: to the target centroid, along the initial camera's x axis. 7% gives ~4 deg of parallax and
+#: shifts the image by ~0.07 f (0.7 mm for the paper's f = 10 mm), so the auxiliary view stays
+#: close to the initial one while giving a well-conditioned second view.
+DEFAULT_AUXILIARY_OFFSET_FRACTION = 0.07
+
+_TASK_KEYS = ("name", "X_OC_initial", "X_OC_desired", "auxiliary_offset_C", "X_WO", "camera")
+_TOP_KEYS = ("camera", "target", "tasks", "meta")
+
+
+class TaskFileError(ValueError):
+    """A task file (or a suite built in code) is malformed; the message names task and key."""
+
+
+@contextlib.contextmanager
+def _context(label: str):
+    """Prefix any ``ValueError`` raised inside with ``label: `` (as a TaskFileError)."""
+    try:
+        yield
+    except ValueError as e:
+        raise TaskFileError(f"{label}: {e}") from None
+
+
+def _floats(value: Any, key: str) -> np.ndarray:
+    """``value`` as a float array (numeric strings allowed: PyYAML reads ``1e-3`` as text)."""
+    if value is None:
+        raise ValueError(f"{key}: missing (null)")
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{key}: not a numeric array ({e})") from None
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Structural equality that compares numpy arrays exactly (shape and values)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and np.array_equal(a, b)
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        return type(a) is type(b) and all(
+            _same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a)
+        )
+    if isinstance(a, (list, tuple)):
+        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(map(_same, a, b))
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    return a == b
+
+
+class _Equal:
+    """Mixin: ``==`` by fields with exact array comparison (instances are not hashable)."""
+
+    def __eq__(self, other: object) -> bool:
+        return _same(self, other)
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True, eq=False)
+class CameraModel(_Equal):
+    """Pinhole camera: intrinsics ``K`` (3, 3) and ``image_bounds`` (2, 2) in K's coordinates.
+
+    ``image_bounds = [[u_min, u_max], [v_min, v_max]]`` with ``u_min < u_max``, ``v_min < v_max``.
+    """
+
+    K: np.ndarray
+    image_bounds: np.ndarray
+
+    def __post_init__(self):
+        K = projection.validate_intrinsics(_floats(self.K, "K"), "K")
+        b = _floats(self.image_bounds, "image_bounds")
+        if b.shape != (2, 2):
+            raise TaskFileError(f"image_bounds: expected shape (2, 2), got {b.shape}")
+        if not np.all(np.isfinite(b)):
+            raise TaskFileError("image_bounds: contains NaN or inf")
+        if not (b[0, 0] < b[0, 1] and b[1, 0] < b[1, 1]):
+            raise TaskFileError(
+                f"image_bounds: empty or inverted, need u_min < u_max and v_min < v_max, "
+                f"got {b.tolist()}"
+            )
+        object.__setattr__(self, "K", _frozen(K))
+        object.__setattr__(self, "image_bounds", _frozen(b))
+
+    @property
+    def image_size(self) -> np.ndarray:
+        """``[u_max - u_min, v_max - v_min]`` in image coordinates."""
+        return self.image_bounds[:, 1] - self.image_bounds[:, 0]
+
+    def to_dict(self) -> dict:
+        return {"K": self.K.tolist(), "image_bounds": self.image_bounds.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> CameraModel:
+        if not isinstance(d, dict):
+            raise TaskFileError("expected an object with keys K and image_bounds")
+        for key in ("K", "image_bounds"):
+            if key not in d:
+                raise TaskFileError(f"{key}: missing")
+        unknown = sorted(set(d) - {"K", "image_bounds"})
+        if unknown:
+            raise TaskFileError(f"unknown key(s) {unknown} (expected K, image_bounds)")
+        return cls(K=d["K"], image_bounds=d["image_bounds"])
+
+
+def _pose(value: Any, key: str) -> np.ndarray:
+    return _frozen(se3.validate_pose(_floats(value, key), key))
+
+
+@dataclass(frozen=True, eq=False)
+class Task(_Equal):
+    """One servoing task: start and goal camera poses in the object frame.
+
+    Attributes
+    ----------
+    name : unique, non-empty name.
+    X_OC_initial, X_OC_desired : (4, 4) camera poses in the object frame O.
+    auxiliary_offset_C : (3,) translation [m] of the auxiliary view from ``X_OC_initial``,
+        expressed in the initial camera frame; ``None`` means "use the default rule"
+        (:func:`default_auxiliary_offset_C`), which :class:`TaskSuite` resolves.
+    X_WO : (4, 4) target pose in the world, or ``None`` (only arm plants need it).
+    camera : per-task :class:`CameraModel` override, or ``None`` (use the suite's camera).
+    extra : unknown task keys, kept verbatim (e.g. ``note``).
+    """
+
+    name: str
+    X_OC_initial: np.ndarray
+    X_OC_desired: np.ndarray
+    auxiliary_offset_C: np.ndarray | None = None
+    X_WO: np.ndarray | None = None
+    camera: CameraModel | None = None
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise TaskFileError(f"task {self.name!r}: name: must be a non-empty string")
+        with _context(f"task {self.name!r}"):
+            object.__setattr__(self, "X_OC_initial", _pose(self.X_OC_initial, "X_OC_initial"))
+            object.__setattr__(self, "X_OC_desired", _pose(self.X_OC_desired, "X_OC_desired"))
+            if self.auxiliary_offset_C is not None:
+                a = _floats(self.auxiliary_offset_C, "auxiliary_offset_C")
+                if a.shape != (3,):
+                    raise ValueError(f"auxiliary_offset_C: expected shape (3,), got {a.shape}")
+                if not np.all(np.isfinite(a)):
+                    raise ValueError("auxiliary_offset_C: contains NaN or inf")
+                if not np.any(a):
+                    raise ValueError("auxiliary_offset_C: must be non-zero (no parallax)")
+                object.__setattr__(self, "auxiliary_offset_C", _frozen(a))
+            if self.X_WO is not None:
+                object.__setattr__(self, "X_WO", _pose(self.X_WO, "X_WO"))
+            if self.camera is not None and not isinstance(self.camera, CameraModel):
+                raise ValueError(f"camera: expected a CameraModel, got {type(self.camera)}")
+            if not isinstance(self.extra, dict):
+                raise ValueError("extra: expected a dict")
+            reserved = sorted(set(self.extra) & set(_TASK_KEYS))
+            if reserved:
+                raise ValueError(f"extra: reserved key(s) {reserved}")
+        object.__setattr__(self, "extra", dict(self.extra))
+
+    @property
+    def X_OC_auxiliary(self) -> np.ndarray:
+        """(4, 4) auxiliary camera pose: ``X_OC_initial`` translated by the offset in C."""
+        if self.auxiliary_offset_C is None:
+            raise ValueError(f"task {self.name!r}: auxiliary_offset_C is not resolved yet")
+        return self.X_OC_initial @ se3.pose(np.eye(3), self.auxiliary_offset_C)
+
+    def view_poses(self) -> dict[str, np.ndarray]:
+        """``{"initial": X_OC, "desired": X_OC, "auxiliary": X_OC}``."""
+        return {
+            "initial": self.X_OC_initial,
+            "desired": self.X_OC_desired,
+            "auxiliary": self.X_OC_auxiliary,
+        }
+
+
+def default_auxiliary_offset_C(X_OC_initial: np.ndarray, points_O: np.ndarray) -> np.ndarray:
+    """Default auxiliary offset (3,) [m]: :data:`DEFAULT_AUXILIARY_OFFSET_FRACTION` times the
+    distance from the initial camera centre to the target centroid, along the camera x axis."""
+    d = np.linalg.norm(np.asarray(X_OC_initial)[:3, 3] - np.asarray(points_O).mean(axis=0))
+    return np.array([DEFAULT_AUXILIARY_OFFSET_FRACTION * d, 0.0, 0.0])
+
+
+def _depths_positive(X_OC: np.ndarray, points_O: np.ndarray, what: str) -> None:
+    Z = projection.points_in_camera(X_OC, points_O)[:, 2]
+    bad = np.flatnonzero(Z <= 0.0)
+    if bad.size:
+        j = int(bad[0])
+        raise ValueError(f"{what}: point {j} is behind the camera (Z = {Z[j]:.6g} m)")
+
+
+_VIEW_KEY = {
+    "initial": "X_OC_initial",
+    "desired": "X_OC_desired",
+    "auxiliary": "auxiliary_offset_C",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class TaskSuite(_Equal):
+    """A camera, a planar target and a tuple of tasks (what one task file holds).
+
+    On construction every task's ``auxiliary_offset_C`` default is resolved and everything is
+    validated: the target, unique names, and all points in front of the camera in the
+    initial, desired and auxiliary views. ``meta`` is the file's ``meta`` object and ``extra``
+    its other unknown top-level keys.
+    """
+
+    camera: CameraModel
+    points_O: np.ndarray
+    tasks: tuple[Task, ...]
+    meta: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.camera, CameraModel):
+            raise TaskFileError(f"camera: expected a CameraModel, got {type(self.camera)}")
+        with _context("target"):
+            P = _frozen(projection.validate_target_points(_floats(self.points_O, "points_O")))
+        object.__setattr__(self, "points_O", P)
+        tasks = tuple(self.tasks)
+        if not tasks:
+            raise TaskFileError("tasks: need at least one task")
+        seen: dict[str, int] = {}
+        resolved = []
+        for i, task in enumerate(tasks):
+            if not isinstance(task, Task):
+                raise TaskFileError(f"task {i}: expected a Task, got {type(task)}")
+            if task.name in seen:
+                raise TaskFileError(
+                    f"task {task.name!r}: name: duplicate (tasks {seen[task.name]} and {i})"
+                )
+            seen[task.name] = i
+            if task.auxiliary_offset_C is None:
+                task = dataclasses.replace(
+                    task, auxiliary_offset_C=default_auxiliary_offset_C(task.X_OC_initial, P)
+                )
+            with _context(f"task {task.name!r}"):
+                for view, X_OC in task.view_poses().items():
+                    _depths_positive(X_OC, P, f"{_VIEW_KEY[view]}: {view} view")
+            resolved.append(task)
+        object.__setattr__(self, "tasks", tuple(resolved))
+        for key in ("meta", "extra"):
+            value = getattr(self, key)
+            if not isinstance(value, dict):
+                raise TaskFileError(f"{key}: expected an object, got {type(value).__name__}")
+            object.__setattr__(self, key, dict(value))
+        clash = sorted(set(self.extra) & set(_TOP_KEYS))
+        if clash:
+            raise TaskFileError(f"extra: reserved key(s) {clash}")
+
+    def camera_for(self, task: Task) -> CameraModel:
+        """The task's camera override, else the suite's camera."""
+        return task.camera if task.camera is not None else self.camera
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(t.name for t in self.tasks)
+
+    def task(self, name: str) -> Task:
+        """The task called ``name`` (``KeyError`` if absent)."""
+        for t in self.tasks:
+            if t.name == name:
+                return t
+        raise KeyError(f"no task {name!r}; tasks: {list(self.names)}")
+
+    def __len__(self) -> int:
+        return len(self.tasks)
+
+
+def _task_from_dict(d: Any, index: int) -> Task:
+    if not isinstance(d, dict):
+        raise TaskFileError(f"task {index}: expected an object, got {type(d).__name__}")
+    if "name" not in d:
+        raise TaskFileError(f"task {index}: name: missing")
+    name = d["name"]
+    if not isinstance(name, str) or not name:
+        raise TaskFileError(f"task {index}: name: must be a non-empty string, got {name!r}")
+    label = f"task {name!r}"
+    for key in ("X_OC_initial", "X_OC_desired"):
+        if key not in d:
+            raise TaskFileError(f"{label}: {key}: missing")
+    camera = None
+    if d.get("camera") is not None:
+        with _context(f"{label}: camera"):
+            camera = CameraModel.from_dict(d["camera"])
+    return Task(
+        name=name,
+        X_OC_initial=d["X_OC_initial"],
+        X_OC_desired=d["X_OC_desired"],
+        auxiliary_offset_C=d.get("auxiliary_offset_C"),
+        X_WO=d.get("X_WO"),
+        camera=camera,
+        extra={k: copy.deepcopy(v) for k, v in d.items() if k not in _TASK_KEYS},
+    )
+
+
+def _suite_from_dict(d: Any) -> TaskSuite:
+    if not isinstance(d, dict):
+        raise TaskFileError(f"top level: expected an object, got {type(d).__name__}")
+    for key in ("camera", "target", "tasks"):
+        if key not in d:
+            raise TaskFileError(f"{key}: missing")
+    with _context("camera"):
+        camera = CameraModel.from_dict(d["camera"])
+    target = d["target"]
+    if not isinstance(target, dict) or "points_O" not in target:
+        raise TaskFileError("target: points_O: missing")
+    if set(target) != {"points_O"}:
+        raise TaskFileError(f"target: unknown key(s) {sorted(set(target) - {'points_O'})}")
+    if not isinstance(d["tasks"], list):
+        raise TaskFileError(f"tasks: expected a list, got {type(d['tasks']).__name__}")
+    tasks = [_task_from_dict(t, i) for i, t in enumerate(d["tasks"])]
+    meta = d.get("meta", {})
+    if meta is None:
+        meta = {}
+    return TaskSuite(
+        camera=camera,
+        points_O=target["points_O"],
+        tasks=tuple(tasks),
+        meta=copy.deepcopy(meta),
+        extra={k: copy.deepcopy(v) for k, v in d.items() if k not in _TOP_KEYS},
+    )
+
+
+def _format(path: Path) -> str:
+    ext = path.suffix.lower()
+    if ext == ".json":
+        return "json"
+    if ext in (".yaml", ".yml"):
+        return "yaml"
+    raise TaskFileError(f"{path}: unknown task file extension {ext!r} (use .json, .yaml, .yml)")
+
+
+def load_tasks(source: str | os.PathLike | dict) -> TaskSuite:
+    """Load and validate a task file (``.json``, ``.yaml``, ``.yml``) or an already-parsed dict.
+
+    Raises
+    ------
+    TaskFileError
+        On any malformed content; the message names the task and the key (and the file).
+    """
+    if isinstance(source, dict):
+        return _suite_from_dict(source)
+    path = Path(source)
+    fmt = _format(path)
+    with _context(str(path)):
+        try:
+            text = path.read_text(encoding="utf-8")
+            data = json.loads(text) if fmt == "json" else yaml.safe_load(text)
+        except (OSError, yaml.YAMLError, json.JSONDecodeError) as e:
+            raise ValueError(f"cannot read or parse: {e}") from None
+        return _suite_from_dict(data)
+
+
+def dump_tasks(suite: TaskSuite) -> dict:
+    """The suite as a JSON/YAML-ready dict (defaults resolved; ``X_WO``/``camera`` if set)."""
+    tasks = []
+    for t in suite.tasks:
+        d = {
+            "name": t.name,
+            "X_OC_initial": t.X_OC_initial.tolist(),
+            "X_OC_desired": t.X_OC_desired.tolist(),
+            "auxiliary_offset_C": t.auxiliary_offset_C.tolist(),
+        }
+        if t.X_WO is not None:
+            d["X_WO"] = t.X_WO.tolist()
+        if t.camera is not None:
+            d["camera"] = t.camera.to_dict()
+        d.update(copy.deepcopy(t.extra))
+        tasks.append(d)
+    out = {
+        "camera": suite.camera.to_dict(),
+        "target": {"points_O": suite.points_O.tolist()},
+        "tasks": tasks,
+    }
+    if suite.meta:
+        out["meta"] = copy.deepcopy(suite.meta)
+    out.update(copy.deepcopy(suite.extra))
+    return out
+
+
+def _is_leaf(x: Any) -> bool:
+    return x is None or isinstance(x, (bool, int, float, str))
+
+
+def _json_text(obj: Any, level: int = 0) -> str:
+    """Indented JSON with lists of scalars (matrix rows, vectors) kept on one line."""
+    pad, end = "  " * (level + 1), "  " * level
+    if isinstance(obj, dict) and obj:
+        items = [f"{pad}{json.dumps(k)}: {_json_text(v, level + 1)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + end + "}"
+    if isinstance(obj, list) and obj and not all(map(_is_leaf, obj)):
+        items = [pad + _json_text(v, level + 1) for v in obj]
+        return "[\n" + ",\n".join(items) + "\n" + end + "]"
+    return json.dumps(obj, allow_nan=False)
+
+
+def save_tasks(suite: TaskSuite, path: str | os.PathLike) -> Path:
+    """Write ``dump_tasks(suite)`` as JSON or YAML (by extension); returns the path."""
+    path = Path(path)
+    data = dump_tasks(suite)
+    if _format(path) == "json":
+        text = _json_text(data) + "\n"
+    else:
+        text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@dataclass(frozen=True, eq=False)
+class Views(_Equal):
+    """Synthesised images of the target: (N, 2) image points each, in K's coordinates."""
+
+    initial: np.ndarray
+    desired: np.ndarray
+    auxiliary: np.ndarray
+
+
+def synthesize_views(suite: TaskSuite, task: Task, K: np.ndarray | None = None) -> Views:
+    """Project the target into the initial, desired and auxiliary views of ``task``.
+
+    ``K`` defaults to ``suite.camera_for(task).K``. Raises ``ValueError`` if a point is behind
+    the camera (depth <= 0) in any view.
+    """
+    K = suite.camera_for(task).K if K is None else projection.validate_intrinsics(K)
+    views = {}
+    for view, X_OC in task.view_poses().items():
+        with _context(f"task {task.name!r}"):
+            _depths_positive(X_OC, suite.points_O, f"{view} view")
+        views[view] = projection.project(K, projection.points_in_camera(X_OC, suite.points_O))
+    return Views(**views)
+
+
+def started_outside_image(suite: TaskSuite, task: Task) -> bool:
+    """True if a target point of the initial view lies outside the task's image bounds."""
+    cam = suite.camera_for(task)
+    p = projection.project(cam.K, projection.points_in_camera(task.X_OC_initial, suite.points_O))
+    return not bool(np.all(projection.inside_bounds(p, cam.image_bounds)))
