@@ -19,14 +19,17 @@ Signal flow::
 
 No output depends directly on ``V_WC_C`` (the twist acts through discrete state), so the
 plant closes a loop with the IBVS controller without an algebraic loop.
+:func:`arm_task_setup` gives the runner a factory and a target placement for a task.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import Meshcat, MeshcatVisualizer
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsParameters,
@@ -52,6 +55,7 @@ from vsdrake.arm import (
     joint_velocity_bounds,
     limit_acceleration,
     make_control_plant,
+    place_target,
     solve_camera_ik,
     twist_body_to_world,
 )
@@ -63,6 +67,7 @@ __all__ = [
     "CameraTwistToJointCommand",
     "CameraPoseFromState",
     "make_arm_camera_plant",
+    "arm_task_setup",
 ]
 
 _log = logging.getLogger(__name__)
@@ -234,7 +239,9 @@ class CameraPoseFromState(LeafSystem):
         )
 
 
-def make_arm_camera_plant(X_WC_initial: np.ndarray, *, config: ArmConfig | None = None) -> Diagram:
+def make_arm_camera_plant(
+    X_WC_initial: np.ndarray, *, config: ArmConfig | None = None, meshcat: Meshcat | None = None
+) -> Diagram:
     """Build the arm camera plant; its default context starts with the camera at ``X_WC_initial``.
 
     .. pydrake_system::
@@ -257,11 +264,14 @@ def make_arm_camera_plant(X_WC_initial: np.ndarray, *, config: ArmConfig | None 
     ----------
     X_WC_initial : (4, 4) initial camera pose in the world.
     config : ArmConfig or None (defaults).
+    meshcat : pydrake.geometry.Meshcat or None
+        If given, a ``MeshcatVisualizer`` of the arm is added inside the diagram.
 
     Returns
     -------
-    Diagram (named ``arm_camera_plant``). Subsystems of interest: ``plant``, ``scene_graph``
-    (connect a visualizer to it), ``diffik`` (:class:`CameraTwistToJointCommand`).
+    Diagram (named ``arm_camera_plant``). Subsystems of interest: ``plant``, ``scene_graph``,
+    ``diffik`` (:class:`CameraTwistToJointCommand`, its ``desired_state`` is the joint
+    command).
 
     Raises
     ------
@@ -274,14 +284,19 @@ def make_arm_camera_plant(X_WC_initial: np.ndarray, *, config: ArmConfig | None 
     q0 = solve_camera_ik(control_plant, control_camera, X_WC_initial, config)
 
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=config.time_step), builder)
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=config.time_step), builder
+    )
     model, camera_frame = add_arm(plant, config)
-    actuators = [plant.get_mutable_joint_actuator(JointActuatorIndex(i)) for i in range(6)]
+    actuators = [
+        plant.get_mutable_joint_actuator(JointActuatorIndex(i)) for i in range(ARM_NUM_JOINTS)
+    ]
     for actuator, kp, kd in zip(actuators, config.kp, config.kd, strict=True):
         actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
     plant.Finalize()
     # The gains are indexed like q: actuator i must drive the i-th generalized velocity.
-    assert [a.joint().velocity_start() for a in actuators] == list(range(ARM_NUM_JOINTS))
+    if [a.joint().velocity_start() for a in actuators] != list(range(ARM_NUM_JOINTS)):
+        raise RuntimeError("arm6.urdf: actuators are not in joint order")
     plant.SetDefaultPositions(model, q0)
 
     vmax = config.joint_velocity_limits
@@ -321,6 +336,9 @@ def make_arm_camera_plant(X_WC_initial: np.ndarray, *, config: ArmConfig | None 
     split = builder.AddNamedSystem("state_split", Demultiplexer([ARM_NUM_JOINTS] * 2))
     builder.Connect(plant.get_state_output_port(model), split.get_input_port())
 
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+
     builder.ExportInput(diffik.get_input_port(), "V_WC_C")
     builder.ExportOutput(pose.GetOutputPort("X_WC"), "X_WC")
     builder.ExportOutput(pose.GetOutputPort("X_WC_vector"), "X_WC_vector")
@@ -329,3 +347,29 @@ def make_arm_camera_plant(X_WC_initial: np.ndarray, *, config: ArmConfig | None 
     diagram = builder.Build()
     diagram.set_name("arm_camera_plant")
     return diagram
+
+
+def arm_task_setup(task, config: ArmConfig | None = None):
+    """Camera-plant factory and target pose for running ``task`` with the arm.
+
+    Parameters
+    ----------
+    task : :class:`vsdrake.tasks.Task`; its ``X_WO`` is used if given, otherwise the target
+        is placed by :func:`vsdrake.arm.place_target` so that the arm reaches the initial and
+        desired camera poses and the straight path between them.
+    config : ArmConfig or None (defaults).
+
+    Returns
+    -------
+    factory : ``factory(X_WC_initial) -> Diagram`` (:func:`make_arm_camera_plant` with
+        ``config``; picklable).
+    X_WO : (4, 4) target pose in the world.
+    """
+    config = config or ArmConfig()
+    X_WO = task.X_WO
+    if X_WO is None:
+        try:
+            X_WO = place_target([task.X_OC_initial, task.X_OC_desired], config)
+        except UnreachableError as err:
+            raise UnreachableError(f"task {task.name!r}: {err}") from None
+    return functools.partial(make_arm_camera_plant, config=config), np.asarray(X_WO, float)

@@ -20,7 +20,12 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from vsdrake.systems.kinematics import CameraKinematics
 
-__all__ = ["CameraPlantFactory", "CAMERA_PLANT_PORTS", "make_free_flying_camera"]
+__all__ = [
+    "CameraPlantFactory",
+    "CAMERA_PLANT_PORTS",
+    "make_free_flying_camera",
+    "make_symbolic_free_flying_camera",
+]
 
 #: ``factory(X_WC_initial) -> Diagram`` with the ports below.
 CameraPlantFactory = Callable[[np.ndarray], Diagram]
@@ -42,4 +47,37 @@ def make_free_flying_camera(X_WC_initial: np.ndarray) -> Diagram:
     builder.ExportOutput(kinematics.GetOutputPort("X_WC_vector"), "X_WC_vector")
     diagram = builder.Build()
     diagram.set_name("free_flying_camera")
+    return diagram
+
+
+def make_symbolic_free_flying_camera(X_WC_initial: np.ndarray) -> Diagram:
+    """The free-flying camera with its kinematics in C++: a ``SymbolicVectorSystem`` built
+    from the same equations as :func:`vsdrake.math.se3.body_twist_pose_rate`, plus a
+    pose-vector-to-``RigidTransform`` converter. Same ports and results as
+    :func:`make_free_flying_camera`, fewer Python calls per step.
+    """
+    from pydrake.symbolic import Variable
+    from pydrake.systems.primitives import SymbolicVectorSystem
+
+    from vsdrake.math.se3 import body_twist_pose_rate, pose_vector_from_matrix
+    from vsdrake.systems.kinematics import PoseVectorToTransform
+
+    x0 = pose_vector_from_matrix(np.asarray(X_WC_initial, dtype=float))
+    # the state is the offset e = x - x0 so that the default (zero) state is X_WC_initial
+    e = [Variable(f"e_{n}") for n in ("qw", "qx", "qy", "qz", "x", "y", "z")]
+    u = [Variable(n) for n in ("wx", "wy", "wz", "vx", "vy", "vz")]
+    x = np.array([ei + float(x0i) for ei, x0i in zip(e, x0, strict=True)], dtype=object)
+    f = body_twist_pose_rate(x, np.array(u, dtype=object))
+    builder = DiagramBuilder()
+    kinematics = builder.AddNamedSystem(
+        "camera_kinematics",
+        SymbolicVectorSystem(state=e, input=u, dynamics=list(f), output=list(x)),
+    )
+    to_pose = builder.AddNamedSystem("pose_vector_to_transform", PoseVectorToTransform())
+    builder.Connect(kinematics.get_output_port(), to_pose.get_input_port())
+    builder.ExportInput(kinematics.get_input_port(), "V_WC_C")
+    builder.ExportOutput(to_pose.GetOutputPort("X_WC"), "X_WC")
+    builder.ExportOutput(to_pose.GetOutputPort("X_WC_vector"), "X_WC_vector")
+    diagram = builder.Build()
+    diagram.set_name("free_flying_camera_symbolic")
     return diagram

@@ -16,6 +16,8 @@ from .math.projection import points_in_camera, project
 from .math.se3 import invert_pose, pose_matrix_from_vector, rotation_angle_between
 
 __all__ = ["SimulationRecord", "compute_metrics", "save_record", "load_record",
+           "plane_distance", "reference_path_O",
+           "time_to_converge", "task_geometry",
            "CONVERGED_POSITION_M", "CONVERGED_ROTATION_DEG", "STATUSES"]
 
 CONVERGED_POSITION_M = 1e-3
@@ -73,9 +75,67 @@ def load_record(path: str | Path) -> SimulationRecord:
         return SimulationRecord(info=json.loads(str(data["info"])), **kw)
 
 
+def plane_distance(X_OC: np.ndarray, points_O: np.ndarray) -> float:
+    """True distance [m] from the camera centre to the target plane (ground truth)."""
+    P = np.asarray(points_O, dtype=float)
+    c = P.mean(axis=0)
+    n = np.linalg.svd(P - c)[2][-1]
+    return float(abs(n @ (np.asarray(X_OC)[:3, 3] - c)))
+
+
+def reference_path_O(plan, X_OC_initial: np.ndarray, points_O: np.ndarray, samples: int = 200):
+    """The plan's reference camera positions in the object frame at the true scale (S, 3).
+
+    Uses the true ``d_i`` (ground truth): for plots and metrics only.
+    """
+    ref = plan.sample(np.linspace(0.0, plan.duration_s, samples))
+    p_Ci = ref.p_d_scaled * plane_distance(X_OC_initial, points_O)
+    return p_Ci @ np.asarray(X_OC_initial)[:3, :3].T + np.asarray(X_OC_initial)[:3, 3]
+
+
 def _point_errors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     d = (a - b).reshape(a.shape[0], -1, 2)
     return np.linalg.norm(d, axis=2).max(axis=1)
+
+
+def time_to_converge(record: SimulationRecord) -> float | None:
+    """First sample time [s] after which the camera stays within the convergence tolerances.
+
+    The tolerances are :data:`CONVERGED_POSITION_M` and :data:`CONVERGED_ROTATION_DEG` of the
+    true desired pose ``info["X_OC_desired"]``, checked at every logged sample (camera
+    rate) from ``record.X_WC_vector`` and ``record.X_WO``. ``None`` if the last sample is
+    not within them (the run did not converge).
+    """
+    X_OW = invert_pose(record.X_WO)
+    X_des = np.asarray(record.info["X_OC_desired"], dtype=float)
+    inside = np.empty(len(record.t), dtype=bool)
+    for k, x in enumerate(record.X_WC_vector):
+        X_OC = X_OW @ pose_matrix_from_vector(x)
+        pos = np.linalg.norm(X_OC[:3, 3] - X_des[:3, 3])
+        rot = np.rad2deg(rotation_angle_between(X_OC[:3, :3], X_des[:3, :3]))
+        inside[k] = pos < CONVERGED_POSITION_M and rot < CONVERGED_ROTATION_DEG
+    if not inside.size or not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    first = 0 if not outside.size else int(outside[-1]) + 1
+    return float(record.t[first])
+
+
+def task_geometry(X_OC_initial: np.ndarray, X_OC_desired: np.ndarray,
+                  points_O: np.ndarray) -> dict:
+    """Difficulty of a task: ``task_rotation_deg`` and ``task_distance_ratio``.
+
+    ``task_rotation_deg`` is the angle of ``R_OCi^T R_OCd`` (initial to desired camera
+    rotation, in [0, 180]); ``task_distance_ratio`` is
+    ``|p_OCd - c| / |p_OCi - c|`` with ``c`` the target centroid (> 1: the goal is farther).
+    """
+    X_i, X_d = np.asarray(X_OC_initial, dtype=float), np.asarray(X_OC_desired, dtype=float)
+    c = np.asarray(points_O, dtype=float).mean(axis=0)
+    return {
+        "task_rotation_deg": float(np.rad2deg(rotation_angle_between(X_i[:3, :3], X_d[:3, :3]))),
+        "task_distance_ratio": float(np.linalg.norm(X_d[:3, 3] - c)
+                                     / np.linalg.norm(X_i[:3, 3] - c)),
+    }
 
 
 def compute_metrics(record: SimulationRecord) -> dict:
@@ -126,6 +186,7 @@ def compute_metrics(record: SimulationRecord) -> dict:
         "peak_angular_speed_radps": float(np.max(np.linalg.norm(V[:, :3], axis=1))),
         "control_steps": int(info.get("control_steps", len(record.t))),
         "sim_time_s": float(record.t[-1]),
+        "time_to_converge_s": time_to_converge(record),
         "wall_time_s": float(info.get("wall_time_s", float("nan"))),
         "X_OC_final": X_OC.tolist(),
         "plan_variant": info.get("plan_variant"),

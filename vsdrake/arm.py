@@ -1,4 +1,4 @@
-"""The 6-joint arm that carries the camera: model loading, camera frame and inverse kinematics.
+"""The 6-joint arm that carries the camera: model, camera frame, IK, command limits, placement.
 
 These are the non-diagram helpers of :mod:`diagrams.arm_plant` (which builds the simulated
 camera plant). The model is ``vsdrake/models/arm6.urdf``: the published UR5e kinematics
@@ -31,7 +31,15 @@ from pydrake.multibody.tree import (
 )
 from pydrake.solvers import Solve
 
-from vsdrake.math.se3 import axis_angle_from_rotation, rotation_angle_between, validate_pose
+from vsdrake.math.se3 import (
+    axis_angle_from_rotation,
+    pose,
+    rotation_angle_between,
+    rotation_from_axis_angle,
+    rotation_x,
+    rotation_z,
+    validate_pose,
+)
 
 __all__ = [
     "ARM_NUM_JOINTS",
@@ -43,6 +51,7 @@ __all__ = [
     "make_control_plant",
     "camera_pose_residual",
     "solve_camera_ik",
+    "place_target",
     "twist_body_to_world",
     "joint_velocity_bounds",
     "limit_acceleration",
@@ -85,8 +94,8 @@ class ArmConfig:
         ``V_WC_C`` and integrates the commanded joint positions at this rate (default 200 Hz).
     kp, kd : (6,) arrays
         Joint PD gains [N m / rad], [N m s / rad] of Drake's implicit PD-controlled actuators.
-        The defaults give a natural frequency of about 60-80 rad/s (critically damped) for the
-        link inertias of the home posture.
+        The defaults give natural frequencies ``sqrt(kp / M_ii)`` of 70-100 rad/s (160 rad/s
+        for the light last joint), damping ratio about 1, for the home posture's inertias.
     gravity_compensation : bool
         Feed the model's gravity torques forward to the actuators (as a real arm controller
         does). Without it the PD loop sags by ``tau_g / kp`` (millimetres at the camera).
@@ -99,9 +108,9 @@ class ArmConfig:
     ik_position_tolerance, ik_rotation_tolerance : float
         Acceptance of the initial IK solution [m], [rad].
     ik_seeds : (n, 6) array or None
-        Initial guesses tried first (``None``: the home posture with the base turned towards
-        the camera, and its elbow-down mirror). ``ik_num_random_seeds`` random seeds
-        (``ik_random_seed``) follow.
+        Initial guesses tried first (``None``: the home posture ``ARM_HOME_POSITIONS`` and a
+        posture on the other elbow branch, both looking down, with the base turned towards
+        the camera). ``ik_num_random_seeds`` random seeds (``ik_random_seed``) follow.
     """
 
     X_FC: np.ndarray = dataclasses.field(default_factory=_default_X_FC)
@@ -238,20 +247,24 @@ def camera_pose_residual(X_WC: np.ndarray, X_WC_reached: np.ndarray) -> tuple[fl
     return dp, float(rotation_angle_between(X_WC[:3, :3], X_WC_reached[:3, :3]))
 
 
-def _default_seeds(plant: MultibodyPlant, X_WC: np.ndarray, config: ArmConfig) -> np.ndarray:
+def _default_seeds(X_WC: np.ndarray, config: ArmConfig) -> np.ndarray:
+    """The home posture and a second-elbow-branch posture (both looking down), base aimed."""
     # At q = 0 the arm reaches along -x_B: turn the base so that it reaches towards the camera.
     p_BC = np.linalg.solve(config.X_WB, X_WC[:, 3])[:3]
     q1 = np.arctan2(p_BC[1], p_BC[0]) + np.pi
     q1 = (q1 + np.pi) % (2 * np.pi) - np.pi
-    up = ARM_HOME_POSITIONS.copy()
-    up[0] = q1
-    down = np.array([q1, -np.pi / 4, -np.pi / 2, -3 * np.pi / 4, -np.pi / 2, 0.0])
-    return np.vstack([up, ARM_HOME_POSITIONS, down])
+    home = ARM_HOME_POSITIONS.copy()
+    home[0] = q1
+    other_elbow = np.array([q1, 0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0])
+    return np.vstack([home, other_elbow])
 
 
 def _polish(plant, context, camera_frame, X_WC, q, iterations=4) -> np.ndarray:
-    """Gauss-Newton steps ``q += J^+ e`` on the pose error (the orientation constraint with
-    zero bound is only met to ~1e-6 rad by the NLP solver; this takes it to ~1e-12)."""
+    """Refine an IK solution by Gauss-Newton steps ``q += J^+ e`` on the camera pose error.
+
+    The NLP solver meets an orientation constraint with zero bound only to ~1e-6 rad (its
+    gradient vanishes at the solution); a few steps bring it to ~1e-15.
+    """
     world = plant.world_frame()
     for _ in range(iterations):
         plant.SetPositions(context, q)
@@ -305,7 +318,7 @@ def solve_camera_ik(
     )
     prog = ik.get_mutable_prog()
     seed_cost = prog.AddQuadraticErrorCost(1e-3 * np.eye(ARM_NUM_JOINTS), np.zeros(6), q)
-    seeds = config.ik_seeds if config.ik_seeds is not None else _default_seeds(plant, X_WC, config)
+    seeds = config.ik_seeds if config.ik_seeds is not None else _default_seeds(X_WC, config)
     rng = np.random.default_rng(config.ik_random_seed)
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     random_seeds = rng.uniform(
@@ -335,3 +348,69 @@ def solve_camera_ik(
         f"best IK residual {best[0]:.3g} m, {best[1]:.3g} rad (tolerance "
         f"{config.ik_position_tolerance:g} m, {config.ik_rotation_tolerance:g} rad)"
     )
+
+
+def _reaches_path(plant, camera_frame, X_WC_path, config, max_step: float = 1.0) -> bool:
+    """Whether IK solves every pose, each seeded by the previous one, without branch jumps."""
+    q_prev = None
+    for X_WC in X_WC_path:
+        seeds = None if q_prev is None else q_prev[None]
+        try:
+            q = solve_camera_ik(
+                plant, camera_frame, X_WC, dataclasses.replace(config, ik_seeds=seeds)
+            )
+        except UnreachableError:
+            return False
+        if q_prev is not None and np.max(np.abs(q - q_prev)) > max_step:
+            return False
+        q_prev = q
+    return True
+
+
+def place_target(X_OC_list: list[np.ndarray], config: ArmConfig, *, samples: int = 3) -> np.ndarray:
+    """A target pose ``X_WO`` in the world from which the arm reaches every camera pose.
+
+    The target plane lies horizontally, facing up (``z_O = -z_W``, the camera looks down at
+    it). Candidates put the centroid of the camera positions at distances 0.45, 0.3, 0.6 m in
+    front of the base and heights 0.3, 0.05, 0.55 m above it, with the target turned by
+    0, 90, 180, 270 deg about the vertical; the first candidate for which every pose of
+    ``X_OC_list`` and ``samples`` interpolated poses between consecutive ones
+    (straight line, geodesic rotation) have IK solutions on one branch (each seeded by the
+    previous, no joint jumping more than 1 rad) is returned.
+
+    Parameters
+    ----------
+    X_OC_list : camera poses in the object frame (e.g. initial and desired), each (4, 4).
+    config : ArmConfig (base pose ``X_WB``, camera offset, IK settings).
+    samples : interpolated poses checked between consecutive poses.
+
+    Returns
+    -------
+    (4, 4) X_WO.
+
+    Raises
+    ------
+    UnreachableError
+        If no candidate works (e.g. camera poses farther apart than the arm's reach).
+    """
+    plant, camera_frame = make_control_plant(config)
+    X_OC_list = [validate_pose(X, "X_OC") for X in X_OC_list]
+    path = [X_OC_list[0]]
+    for X_a, X_b in zip(X_OC_list[:-1], X_OC_list[1:], strict=True):
+        u, th = axis_angle_from_rotation(X_a[:3, :3].T @ X_b[:3, :3])
+        for s in np.linspace(0.0, 1.0, samples + 2)[1:]:
+            R = X_a[:3, :3] @ rotation_from_axis_angle(u, s * th)
+            path.append(pose(R, (1 - s) * X_a[:3, 3] + s * X_b[:3, 3]))
+    p_OC = np.array([X[:3, 3] for X in path])
+    span = float(np.max(np.linalg.norm(p_OC[:, None] - p_OC[None], axis=-1)))
+    if span > 1.6:  # beyond any placement: the arm's reach is about 0.85 m from the shoulder
+        raise UnreachableError(f"camera poses {span:.2f} m apart: no target placement for the arm")
+    quick = dataclasses.replace(config, ik_num_random_seeds=4)
+    for r, z in [(0.45, 0.3), (0.3, 0.05), (0.6, 0.3), (0.45, 0.55), (0.3, 0.3), (0.6, 0.05)]:
+        for yaw in (0.0, np.pi / 2, np.pi, -np.pi / 2):
+            R_WO = rotation_z(yaw) @ rotation_x(np.pi)
+            p_WO = config.X_WB[:3, :3] @ [r, 0.0, z] + config.X_WB[:3, 3] - R_WO @ p_OC.mean(0)
+            X_WO = pose(R_WO, p_WO)
+            if _reaches_path(plant, camera_frame, [X_WO @ X for X in path], quick):
+                return X_WO
+    raise UnreachableError("no target placement lets the arm reach every camera pose")

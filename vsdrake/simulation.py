@@ -21,7 +21,8 @@ import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import EventStatus
 
-from .analysis import SimulationRecord
+from .analysis import SimulationRecord, reference_path_O
+from .math.se3 import invert_pose
 
 __all__ = ["RunOptions", "simulate"]
 
@@ -42,7 +43,10 @@ class RunOptions:
     on_leave_image : ``"stop"`` (a point outside the image bounds loses the target) or
         ``"continue"`` (an idealised unbounded sensor; ``left_image`` is still reported).
     integrator : Drake integrator name (``ResetIntegratorFromFlags``).
-    accuracy : integrator target accuracy (error-controlled integrators).
+    fixed_step : run the integrator in fixed-step mode with one step per camera period (the
+        twist is held constant over a period, so a third-order step is accurate to ~1e-9 m);
+        otherwise error-controlled with ``accuracy``.
+    accuracy : integrator target accuracy (error-controlled mode).
     """
 
     settle_time_s: float = 8.0
@@ -51,6 +55,7 @@ class RunOptions:
     hold_time_s: float = 0.2
     on_leave_image: str = "stop"
     integrator: str = "runge_kutta3"
+    fixed_step: bool = True
     accuracy: float = 1e-8
 
     def __post_init__(self):
@@ -68,19 +73,21 @@ class _Monitor:
         s = loop.systems
         self.loop, self.options = loop, options
         self.camera, self.controller = s["camera"], s["controller"]
-        self.reference = loop.loggers["plan_phase"]
         self.phase_port = (s["reference"].GetOutputPort("plan_phase") if "reference" in s
                            else None)
-        K = loop.config and loop.scenario.measurements.K
+        K = loop.scenario.measurements.K
         self.scale = 1.0 / min(K[0, 0], K[1, 1])
+        self.period = loop.config.period_s
         self.reason, self.status, self.quiet_since = "", "", None
-        self.started = False
 
     def __call__(self, root_context) -> EventStatus:
         d = self.loop.diagram
+        t = root_context.get_time()
+        frame = t / self.period
+        if abs(frame - round(frame)) > 1e-6:  # check at camera frames only (plants may step
+            return EventStatus.Succeeded()  # faster than the camera)
         cam_ctx = self.camera.GetMyContextFromRoot(root_context)
         depth = self.camera.GetOutputPort("depth").Eval(cam_ctx)
-        t = root_context.get_time()
         if np.any(depth <= 0.0):
             self.status, self.reason = "target_lost", f"a point went behind the camera at t={t:.3f} s"
             return EventStatus.ReachedTermination(d, self.reason)
@@ -133,7 +140,9 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
     simulator = Simulator(loop.diagram)
     ResetIntegratorFromFlags(simulator, options.integrator, cfg.period_s)
     integrator = simulator.get_mutable_integrator()
-    if not integrator.get_fixed_step_mode():
+    if options.fixed_step:
+        integrator.set_fixed_step_mode(True)
+    else:
         integrator.set_target_accuracy(options.accuracy)
     monitor = _Monitor(loop, options)
     simulator.set_monitor(monitor)
@@ -148,6 +157,7 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
         log.warning("%s: simulation stopped: %s", sc.name, message)
     wall = time.perf_counter() - wall0
     context = simulator.get_context()
+    X_OC_i = invert_pose(sc.X_WO) @ sc.X_WC_initial
     info = {
         "name": sc.name,
         "method": loop.method,
@@ -169,6 +179,8 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
         "plan_duration_s": duration,
         "plan_warnings": list(loop.plan.warnings) if loop.plan is not None else [],
         "n_i": loop.decomposition.solution.n.tolist(),
+        "plan_path_O": (reference_path_O(loop.plan, X_OC_i, sc.points_O).tolist()
+                        if loop.plan is not None else None),
         "wall_time_s": wall,
         "control_steps": int(round(context.get_time() / cfg.period_s)) + 1,
     }

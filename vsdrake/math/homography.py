@@ -1,19 +1,15 @@
 """Planar homography: estimation, Euclidean normalisation, decomposition, selection (numpy only).
 
 Implements math.md §1–§3 (paper Section II). Conventions (:mod:`vsdrake.conventions`):
-``X_f = R_fi X_i + t_fi``; the target plane is ``{X_i : n_i^T X_i = d_i}``, ``|n_i| = 1``,
-``d_i > 0`` (``n_i`` points from the camera into the object). For points on the plane
-``H = R_fi + (t_fi / d_i) n_i^T`` and ``Z_f m_f = Z_i H m_i`` with normalised rays
-``m = K^{-1} p~ = [X/Z, Y/Z, 1]``.
+``X_f = R_fi X_i + t_fi``, plane ``{X_i : n_i^T X_i = d_i}`` with ``|n_i| = 1``, ``d_i > 0``
+(``n_i`` points from the camera into the object), so ``H = R_fi + (t_fi / d_i) n_i^T`` and
+``Z_f m_f = Z_i H m_i`` for normalised rays ``m = K^{-1} p~ = [X/Z, Y/Z, 1]``.
 
-Pipeline: :func:`euclidean_homography` (``sigma_2(H) = 1``, positive depths) ->
-:func:`decompose_homography` (Ma et al. §5.3.3) -> :func:`filter_positive_depth` ->
-:func:`decompose_with_auxiliary` (an auxiliary view picks the true solution) ->
-:func:`scaled_depths` / :func:`scaled_points` / :func:`depth_ratios`.
-
-A pure rotation (no baseline) leaves the plane normal unobservable: its single solution has
-``n =`` :data:`NORMAL_UNKNOWN` (zeros, never a unit normal; see
-:attr:`HomographySolution.has_normal`).
+Pipeline: :func:`euclidean_homography` -> :func:`decompose_homography` (Ma et al. §5.3.3) ->
+:func:`filter_positive_depth` -> :func:`decompose_with_auxiliary` (an auxiliary view picks the
+true solution) -> :func:`scaled_depths`, :func:`scaled_points`, :func:`depth_ratios`.
+A pure rotation leaves the normal unobservable: its solution has ``n =`` :data:`NORMAL_UNKNOWN`
+(zeros, never a unit normal; :attr:`HomographySolution.has_normal` is False).
 """
 
 from __future__ import annotations
@@ -25,7 +21,7 @@ from functools import lru_cache
 import numpy as np
 
 from vsdrake.math.projection import normalize, validate_image_points, validate_intrinsics
-from vsdrake.math.se3 import vee
+from vsdrake.math.se3 import skew, vee
 
 __all__ = [
     "CASES",
@@ -49,22 +45,19 @@ CASES = ("general", "pure_rotation", "along_normal", "trivial")
 NORMAL_UNKNOWN = np.zeros(3)
 NORMAL_UNKNOWN.setflags(write=False)
 
-_SQRT2 = float(np.sqrt(2.0))
-_COLLINEAR_TOL = 1e-6  # on |det[q_a q_b q_c]| of Hartley-conditioned points (mean radius sqrt 2)
+_COLLINEAR_TOL = 1e-6  # on height / longest side of every triple of points
 _SIGNS = np.array([[1.0], [-1.0], [1.0], [-1.0]])
-_VIEWS = ("p_initial", "p_desired", "p_auxiliary")
 
 
 @dataclass(frozen=True)
 class HomographySolution:
-    """One solution ``H = R + T n^T`` (arrays are stored as given, not copied).
+    """One solution ``H = R + T n^T`` (arrays stored as given).
 
     Attributes
     ----------
     R : (3, 3) ``R_fi``, rotates ``F_i`` coordinates into ``F_f`` (det +1).
-    T : (3,) ``t_fi / d_i`` (the ``F_i`` origin in ``F_f``, over ``d_i``) [1].
-    n : (3,) unit plane normal ``n_i`` in ``F_i`` pointing into the object, or
-        :data:`NORMAL_UNKNOWN` for a pure rotation.
+    T : (3,) ``t_fi / d_i`` (origin of ``F_i`` in ``F_f`` over ``d_i``) [1].
+    n : (3,) unit normal ``n_i`` in ``F_i`` into the object, or :data:`NORMAL_UNKNOWN`.
     """
 
     R: np.ndarray
@@ -73,12 +66,12 @@ class HomographySolution:
 
     @property
     def R_if(self) -> np.ndarray:
-        """(3, 3) ``R^T``: its columns are the ``F_f`` axes in ``F_i``."""
+        """(3, 3) ``R^T``: columns are the ``F_f`` axes in ``F_i``."""
         return self.R.T
 
     @property
     def tau(self) -> np.ndarray:
-        """(3,) ``-R^T T = t_if / d_i``: the final camera centre in ``F_i`` over ``d_i``."""
+        """(3,) ``-R^T T = t_if / d_i``: final camera centre in ``F_i`` over ``d_i``."""
         return -self.R.T @ self.T
 
     @property
@@ -101,17 +94,15 @@ class HomographyDecomposition:
     solution : the chosen :class:`HomographySolution` (``R_fi``, ``t_fi/d_i``, ``n_i``).
     H, H_aux : (3, 3) normalised Euclidean homographies i -> f and i -> a.
     case : one of :data:`CASES`: ``"general"``, ``"along_normal"`` (``tau`` parallel to
-        ``n_i``), ``"pure_rotation"`` (``T = 0``, ``n_i`` from the auxiliary view) or
-        ``"trivial"`` (``H = I``: the initial view is the desired one; ``R = I``, ``T = 0``).
-    normal_angle_deg : angle [deg] between the chosen normal and the closest admissible
-        auxiliary normal; NaN if not computed.
+        ``n_i``), ``"pure_rotation"`` (``T = 0``, ``n_i`` from the auxiliary view), or
+        ``"trivial"`` (``H = I``, the initial view is the desired one: ``R = I``, ``T = 0``).
+    normal_angle_deg : angle [deg] from the chosen normal to the closest admissible auxiliary
+        normal; NaN if not computed.
     runner_up_angle_deg : the same for the best competing (i, f) solution; NaN if none.
-    aux_rotation_deg : rotation [deg] of the auxiliary solution that supplied ``n_i`` in the
-        pure-rotation/trivial cases (~0 if the auxiliary view is, as assumed, a pure
-        translation of the initial camera); NaN otherwise.
+    aux_rotation_deg : pure-rotation/trivial cases: rotation [deg] of the auxiliary solution
+        that gave ``n_i`` (~0 for the assumed pure translation); NaN otherwise.
     n_admissible : number of (i, f) solutions passing :func:`filter_positive_depth`.
-    candidates : those admissible (i, f) solutions.
-    m_initial : (N, 3) normalised rays of the initial image.
+    candidates : those solutions. m_initial : (N, 3) rays of the initial image.
     warnings : notes for the user (never errors).
     """
 
@@ -135,15 +126,6 @@ class HomographyDecomposition:
         """(N, 3) ``X_j^i / d_i`` in ``F_i`` (:func:`scaled_points`)."""
         return scaled_points(self.solution.n, self.m_initial if m_i is None else m_i)
 
-    def scaled_points_final(self, m_i: np.ndarray | None = None) -> np.ndarray:
-        """(N, 3) ``X_j^f / d_i = H m_j / (n_i^T m_j)`` in ``F_f`` (math.md §3)."""
-        m = _as_rays(self.m_initial if m_i is None else m_i, "m_i")
-        return (m @ self.H.T) * scaled_depths(self.solution.n, m)[:, None]
-
-    def depth_ratios(self, H_ic: np.ndarray, m_i: np.ndarray | None = None) -> np.ndarray:
-        """(N,) ``Z_j^c / d_i`` in a current view c (:func:`depth_ratios`)."""
-        return depth_ratios(H_ic, self.m_initial if m_i is None else m_i, self.solution.n)
-
 
 # ---------------------------------------------------------------------------- §1 estimation
 
@@ -153,174 +135,186 @@ def _triples(n: int) -> np.ndarray:
     return np.array(list(itertools.combinations(range(n), 3)), dtype=np.intp).reshape(-1, 3)
 
 
-def _condition(q: np.ndarray, name: str, tol: float) -> tuple[np.ndarray, float, np.ndarray]:
-    """Hartley conditioning + collinearity test: centroid, scale, (N, 3) conditioned points."""
-    n = q.shape[0]
-    c = np.add.reduce(q, axis=0) / n
-    d = q - c
-    md = float(np.add.reduce(np.sqrt(np.add.reduce(d * d, axis=1)))) / n
-    if not md > 1e-12 * (1.0 + abs(float(c[0])) + abs(float(c[1]))):
-        raise ValueError(f"{name}: three collinear or repeated points (all points coincide)")
-    s = _SQRT2 / md
-    qh = np.empty((n, 3))
-    qh[:, :2] = s * d
-    qh[:, 2] = 1.0
-    idx = _triples(n)
-    det = np.abs(np.linalg.det(qh[idx]))
-    k = int(np.argmin(det))
-    if det[k] <= tol:
+def _condition(q: np.ndarray, names: tuple[str, ...], tol: float = _COLLINEAR_TOL):
+    """Hartley conditioning of stacked views (V, N, 2) + collinearity test of each view.
+
+    Returns the centroids (V, 2), scales (V,) and conditioned homogeneous points (V, N, 3).
+    """
+    n = q.shape[1]
+    c = np.add.reduce(q, axis=1) / n
+    d = q - c[:, None, :]
+    md = np.add.reduce(np.sqrt(np.add.reduce(d * d, axis=2)), axis=1) / n
+    same = ~(md > 1e-12 * (1.0 + np.abs(c).sum(axis=1)))
+    if np.any(same):
         raise ValueError(
-            f"{name}: three collinear or repeated points (indices {idx[k].tolist()}, "
-            f"conditioned |det| = {det[k]:.3g} <= {tol:g})"
+            f"{names[int(np.argmax(same))]}: three collinear or repeated points "
+            "(all points coincide)"
+        )
+    s = np.sqrt(2.0) / md
+    qh = np.ones(q.shape[:2] + (3,))
+    qh[:, :, :2] = s[:, None, None] * d
+    idx = _triples(n)
+    tri = qh[:, idx]  # (V, T, 3, 3): rows are the homogeneous points of each triple
+    e = tri[:, :, [1, 2, 0], :2] - tri[:, :, :, :2]
+    longest2 = np.maximum(np.max(np.einsum("vtij,vtij->vti", e, e), axis=2), 1e-300)
+    flat = np.abs(np.linalg.det(tri)) / longest2
+    if np.any(flat <= tol):  # flat = 2 area / longest side^2 = height / longest side
+        v, k = np.unravel_index(int(np.argmin(flat)), flat.shape)
+        raise ValueError(
+            f"{names[v]}: three collinear or repeated points (indices {idx[k].tolist()}, "
+            f"height / longest side = {flat[v, k]:.3g} <= {tol:g})"
         )
     return c, s, qh
 
 
-def _dlt(src: tuple, dst: tuple) -> np.ndarray:
-    """Normalised DLT from two :func:`_condition` outputs; arbitrary scale and sign."""
-    (cs, ss, qs), (cd, sd, qd) = src, dst
-    n = qs.shape[0]
-    A = np.zeros((max(2 * n, 9), 9))  # a zero row for n = 4 keeps the null vector in Vt
-    A[0 : 2 * n : 2, 3:6] = -qs
-    A[0 : 2 * n : 2, 6:9] = qd[:, 1:2] * qs
-    A[1 : 2 * n : 2, 0:3] = qs
-    A[1 : 2 * n : 2, 6:9] = -qd[:, 0:1] * qs
-    Hh = np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3)
-    Ts = np.array([[ss, 0.0, -ss * cs[0]], [0.0, ss, -ss * cs[1]], [0.0, 0.0, 1.0]])
-    Td_inv = np.array([[1.0 / sd, 0.0, cd[0]], [0.0, 1.0 / sd, cd[1]], [0.0, 0.0, 1.0]])
+def _dlt(c: np.ndarray, s: np.ndarray, qh: np.ndarray) -> np.ndarray:
+    """Normalised DLT from view 0 to each view j >= 1 (:func:`_condition` outputs).
+
+    Returns (V - 1, 3, 3), arbitrary scale. For N = 4 the DLT interpolates and its null vector
+    is computed in closed form (projective bases ``B = [q1 q2 q3] diag(l)``, ``B l = q4``,
+    ``H = B_j B_0^{-1}``; non-singular by the collinearity test); for N > 4 by the SVD.
+    """
+    n = qh.shape[1]
+    if n == 4:
+        Q = np.swapaxes(qh[:, :3], 1, 2)  # columns q1, q2, q3
+        B = Q * np.linalg.solve(Q, qh[:, 3, :, None])[:, None, :, 0]
+        Hh = B[1:] @ np.linalg.inv(B[0])
+    else:
+        A = np.zeros((qh.shape[0] - 1, 2 * n, 9))
+        qs, qd = qh[0], qh[1:]
+        A[:, 0::2, 3:6] = -qs
+        A[:, 0::2, 6:9] = qd[:, :, 1:2] * qs
+        A[:, 1::2, 0:3] = qs
+        A[:, 1::2, 6:9] = -qd[:, :, 0:1] * qs
+        Hh = np.linalg.svd(A, full_matrices=False)[2][:, -1].reshape(-1, 3, 3)
+    Ts = np.array([[s[0], 0.0, -s[0] * c[0, 0]], [0.0, s[0], -s[0] * c[0, 1]], [0.0, 0.0, 1.0]])
+    Td_inv = np.zeros((qh.shape[0] - 1, 3, 3))
+    Td_inv[:, 0, 0] = Td_inv[:, 1, 1] = 1.0 / s[1:]
+    Td_inv[:, :2, 2] = c[1:]
+    Td_inv[:, 2, 2] = 1.0
     return Td_inv @ Hh @ Ts
 
 
-def _points(*named: tuple[str, np.ndarray]) -> list[np.ndarray]:
-    """Validate image point arrays: (N, 2), N >= 4, finite, the same N for all."""
-    pts = [validate_image_points(p, name) for name, p in named]
+def _points(names: tuple[str, ...], *points: np.ndarray) -> np.ndarray:
+    """Validated image points stacked as (V, N, 2): N >= 4 and the same N in every view."""
+    pts = [validate_image_points(p, name) for name, p in zip(names, points, strict=True)]
     if len({p.shape[0] for p in pts}) > 1:
-        sizes = ", ".join(f"{name}: {p.shape[0]}" for (name, _), p in zip(named, pts, strict=True))
-        raise ValueError(f"need the same number of points in every image, got {sizes}")
-    return pts
+        got = ", ".join(f"{nm}: {p.shape[0]}" for nm, p in zip(names, pts, strict=True))
+        raise ValueError(f"need the same number of points in every image, got {got}")
+    return np.stack(pts)
 
 
 def _rays(m2: np.ndarray) -> np.ndarray:
-    m = np.ones((m2.shape[0], 3))
-    m[:, :2] = m2
+    """Homogeneous rays (..., N, 3) from normalised coordinates (..., N, 2)."""
+    m = np.ones(m2.shape[:-1] + (3,))
+    m[..., :2] = m2
     return m
 
 
 def check_no_three_collinear(q: np.ndarray, name: str = "points", tol: float = _COLLINEAR_TOL):
-    """Raise ``ValueError`` if three points of ``q`` are collinear or two coincide.
+    """Raise ``ValueError`` if three points of ``q`` (N, 2), N >= 3, are collinear or repeated.
 
-    The points are Hartley-conditioned first (centroid 0, mean distance sqrt 2), so the test
-    ``|det[q~_a q~_b q~_c]| <= tol`` is relative to the spread of the points.
-
-    Parameters
-    ----------
-    q : (N, 2) points, N >= 3, any units.
-    name : name used in the message.
-    tol : tolerance on the conditioned determinant (twice the conditioned triangle area).
+    On Hartley-conditioned points (centroid 0, mean distance sqrt 2), each triple is tested
+    by ``|det[q~_a q~_b q~_c]| / (longest side)^2 <= tol``: twice its area over its longest
+    side squared, i.e. the height of the triangle relative to its size (scale invariant; two
+    coincident points give 0). Every triple is tested (N choose 3; N is small).
     """
-    _condition(validate_image_points(q, name, min_points=3), name, tol)
+    _condition(validate_image_points(q, name, min_points=3)[None], (name,), tol)
 
 
 def estimate_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Normalised DLT (Hartley conditioning) of the homography ``G``: ``dst~ ∝ G src~``.
+    """Normalised DLT (Hartley conditioning): ``G`` (3, 3) with ``dst~ ∝ G src~``.
 
-    Parameters
-    ----------
-    src, dst : (N, 2) corresponding points, N >= 4 (algebraic least squares on conditioned
-        points for N > 4), no three collinear in either image.
-
-    Returns
-    -------
-    (3, 3) ``G`` up to scale (unit Frobenius norm, arbitrary sign).
+    ``src``, ``dst``: (N, 2) points, N >= 4 (algebraic least squares for N > 4), no three
+    collinear in either image. ``G`` is returned with unit Frobenius norm (sign arbitrary).
     """
-    src, dst = _points(("src", src), ("dst", dst))
-    G = _dlt(_condition(src, "src", _COLLINEAR_TOL), _condition(dst, "dst", _COLLINEAR_TOL))
+    names = ("src", "dst")
+    G = _dlt(*_condition(_points(names, src, dst), names))[0]
     return G / np.linalg.norm(G)
 
 
-def _normalise(Hr: np.ndarray, m_src: np.ndarray, m_dst: np.ndarray, what: str):
-    """Scale to ``sigma_2 = 1``, sign for positive depths; returns ``H`` and its SVD."""
+def _normalise(Hr: np.ndarray, m: np.ndarray, names: tuple[str, ...]):
+    """Scale (k, 3, 3) views 0 -> j to ``sigma_2 = 1`` with positive depths: ``H, U, s, Vt``.
+
+    ``m``: (k + 1, N, 3) rays of view 0 and the k others; ``names``: one per homography.
+    """
     U, s, Vt = np.linalg.svd(Hr)
-    if not s[1] > 0.0:
-        raise ValueError(f"{what}: degenerate homography (rank < 2)")
-    H, s = Hr / s[1], s / s[1]
-    sg = np.einsum("ij,ij->i", m_dst, m_src @ H.T)  # Z_dst/Z_src |m_dst|^2 for the true sign
-    if sg.max() < 0.0:
-        H, U = -H, -U
-    elif not sg.min() > 0.0:
+    if not np.all(s[:, 1] > 0.0):
+        raise ValueError(f"{names}: degenerate homography (rank < 2)")
+    H, s = Hr / s[:, 1, None, None], s / s[:, 1:2]
+    sg = np.einsum("kij,kij->ki", m[1:], m[0] @ np.swapaxes(H, 1, 2))  # Z_j/Z_0 |m_j|^2
+    flip = sg.max(axis=1) < 0.0
+    bad = ~flip & ~(sg.min(axis=1) > 0.0)
+    if np.any(bad):
+        j = int(np.argmax(bad))
         raise ValueError(
-            f"{what}: inconsistent data, m_dst^T H m_src changes sign across points "
-            f"({int(np.sum(sg > 0.0))} of {sg.size} positive): points on both sides of a "
-            "camera or mismatched correspondences"
+            f"{names[j]}: inconsistent data, m_dst^T H m_src changes sign across points "
+            f"({int(np.sum(sg[j] > 0.0))} of {sg.shape[1]} positive): points on both sides "
+            "of a camera or mismatched correspondences"
         )
+    H[flip] *= -1.0
+    U[flip] *= -1.0
     return H, U, s, Vt
 
 
 def euclidean_homography(K: np.ndarray, p_src: np.ndarray, p_dst: np.ndarray) -> np.ndarray:
-    """Euclidean homography ``H ∝ K^{-1} G K``, normalised as in math.md §1.
+    """Euclidean homography ``H ∝ K^{-1} G K`` (3, 3), normalised as in math.md §1.
 
-    ``H`` is estimated from the rays ``m = K^{-1} p~``, scaled to ``sigma_2(H) = 1`` and signed
-    so that ``m_dst,j^T H m_src,j > 0`` for all j. For views i -> f of the plane it then equals
-    ``R_fi + t_fi n_i^T / d_i``.
+    Estimated from the rays ``m = K^{-1} p~``, scaled to ``sigma_2(H) = 1`` and signed so that
+    ``m_dst,j^T H m_src,j > 0`` for all j: for views i -> f it equals ``R_fi + t_fi n_i^T/d_i``.
+    ``K``: (3, 3) intrinsics; ``p_src``, ``p_dst``: (N, 2) image points, N >= 4.
 
-    Parameters
-    ----------
-    K : (3, 3) intrinsics (upper triangular, ``K[2, 2] = 1``).
-    p_src, p_dst : (N, 2) corresponding image points in K's coordinates, N >= 4.
-
-    Returns
-    -------
-    (3, 3) ``H``.
-
-    Raises
-    ------
-    ValueError
-        Bad shapes, NaN/inf, invalid ``K``, three collinear or repeated points, or depth
-        signs that disagree across points (inconsistent data).
+    Raises ``ValueError`` for bad shapes, NaN/inf, invalid ``K``, three collinear or repeated
+    points, or depth signs that disagree across points (inconsistent data).
     """
-    K = validate_intrinsics(K)
-    ms, md = (normalize(K, p) for p in _points(("p_src", p_src), ("p_dst", p_dst)))
-    Hr = _dlt(_condition(ms, "p_src", _COLLINEAR_TOL), _condition(md, "p_dst", _COLLINEAR_TOL))
-    return _normalise(Hr, _rays(ms), _rays(md), "euclidean_homography")[0]
+    names = ("p_src", "p_dst")
+    m2 = normalize(validate_intrinsics(K), _points(names, p_src, p_dst))
+    return _normalise(_dlt(*_condition(m2, names)), _rays(m2), ("euclidean_homography",))[0][0]
 
 
 # -------------------------------------------------------------------------- §2 decomposition
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 def _decompose(H: np.ndarray, U: np.ndarray, s: np.ndarray, Vt: np.ndarray, tol: float):
-    """Ma et al. §5.3.3 from the SVD of a normalised ``H``: ``case, Rs, Ts, Ns`` stacked."""
-    s1, _, s3 = s.tolist()
-    if s1 - s3 < tol:  # pure rotation: R = closest rotation to H
-        R = U @ Vt
-        if np.linalg.det(R) < 0.0:
-            R = (U * [1.0, 1.0, -1.0]) @ Vt
-        return "pure_rotation", R[None], np.zeros((1, 3)), np.zeros((1, 3))
-    # Ma et al. make det V = +1; flipping V's sign leaves R, N and T unchanged, so we skip it.
-    v1, v2, v3 = Vt  # the columns of V
-    a, b = np.sqrt(max(1.0 - s3 * s3, 0.0)), np.sqrt(max(s1 * s1 - 1.0, 0.0))
-    along = s1 - 1.0 < tol or 1.0 - s3 < tol  # two singular values equal: u1 = u2
-    u = np.stack([a * v1 + b * v3] if along else [a * v1 + b * v3, a * v1 - b * v3])
-    u /= np.sqrt(s1 * s1 - s3 * s3)
-    Hv2, Hu, N = H @ v2, u @ H.T, _cross(v2, u)
-    # R = W U^T with U = [v2, u, v2 x u], W = [H v2, H u, H v2 x H u], as a sum of outer products
-    Rr = np.outer(Hv2, v2) + Hu[:, :, None] * u[:, None, :]
-    Rr += _cross(Hv2, Hu)[:, :, None] * N[:, None, :]
-    Ur, _, Vr = np.linalg.svd(Rr)
-    R = Ur @ Vr  # det Rr = |Hv2 x Hu|^2 > 0, so this polar factor is proper (det +1)
-    T = np.einsum("kij,kj->ki", H - R, N)
-    k = [0, 0] if along else [0, 0, 1, 1]
-    sg = _SIGNS[: len(k)]
-    return ("along_normal" if along else "general"), R[k], T[k] * sg, N[k] * sg
+    """Ma et al. §5.3.3 for stacked normalised ``H`` (k, 3, 3) and their SVDs.
+
+    Returns one ``(case, Rs, Ts, Ns)`` per homography, solutions stacked along axis 0.
+    """
+    s1, s3 = s[:, 0], s[:, 2]
+    # two singular values equal (translation along the normal): radicand 0 exactly, u1 = u2
+    a = np.where(1.0 - s3 < tol, 0.0, np.sqrt(np.maximum(1.0 - s3 * s3, 0.0)))
+    b = np.where(s1 - 1.0 < tol, 0.0, np.sqrt(np.maximum(s1 * s1 - 1.0, 0.0)))
+    c = np.sqrt(np.maximum(s1 * s1 - s3 * s3, 1e-300))
+    v1, v2 = Vt[:, 0], Vt[:, 1]  # columns of V; v3 flipped so that det V = +1, then
+    v3 = Vt[:, 2] * np.sign(np.linalg.det(Vt))[:, None]  # v2 x v1 = -v3, v2 x v3 = v1
+    a, b, c = a[:, None, None], b[:, None, None], c[:, None, None]
+    u = (a * v1[:, None] + _SIGNS[:2] * b * v3[:, None]) / c  # (k, 2, 3): u1, u2
+    N = (_SIGNS[:2] * b * v1[:, None] - a * v3[:, None]) / c  # v2 x u
+    Hv2 = np.einsum("kij,kj->ki", H, v2)
+    # R = W U^T, U = [v2, u, N], W = [H v2, H u, H v2 x H u]; as v2 v2^T + u u^T = I - N N^T,
+    # R = H + ((H v2) x (H u) - H N) N^T, with (H v2) x (H u) = [H v2] H u.
+    Ht = np.swapaxes(H, 1, 2)
+    D = u @ np.swapaxes(skew(Hv2) @ H, 1, 2) - N @ Ht
+    Ur, _, Vr = np.linalg.svd(H[:, None] + D[..., None] * N[..., None, :])
+    R = Ur @ Vr  # det W U^T = |H v2 x H u|^2 > 0, so this polar factor is proper (det +1)
+    T = np.einsum("kmij,kmj->kmi", H[:, None] - R, N)
+    out = []
+    for j in range(H.shape[0]):
+        if s1[j] - s3[j] < tol:  # pure rotation: R = closest rotation to H
+            Rj = U[j] @ Vt[j]
+            if np.linalg.det(Rj) < 0.0:
+                Rj = (U[j] * [1.0, 1.0, -1.0]) @ Vt[j]
+            out.append(("pure_rotation", Rj[None], np.zeros((1, 3)), np.zeros((1, 3))))
+            continue
+        along = a[j, 0, 0] == 0.0 or b[j, 0, 0] == 0.0
+        k = [0, 0] if along else [0, 0, 1, 1]
+        sg = _SIGNS[: len(k)]
+        out.append(("along_normal" if along else "general", R[j, k], T[j, k] * sg, N[j, k] * sg))
+    return out
 
 
-def _solutions(Rs, Ts, Ns) -> list[HomographySolution]:
-    return [HomographySolution(Rs[k], Ts[k], Ns[k]) for k in range(Rs.shape[0])]
+def _solutions(Rs, Ts, Ns) -> tuple[HomographySolution, ...]:
+    return tuple(HomographySolution(Rs[k], Ts[k], Ns[k]) for k in range(Rs.shape[0]))
 
 
 def decompose_homography(H: np.ndarray, tol: float = 1e-6) -> list[HomographySolution]:
@@ -328,17 +322,17 @@ def decompose_homography(H: np.ndarray, tol: float = 1e-6) -> list[HomographySol
 
     Parameters
     ----------
-    H : (3, 3) with the positive-depth sign of :func:`euclidean_homography`; the scale is
+    H : (3, 3), with the positive-depth sign of :func:`euclidean_homography`; its scale is
         normalised here (``sigma_2 = 1``).
-    tol : threshold on ``sigma_1 - sigma_3`` for a pure rotation and on ``sigma_1 - 1``,
-        ``1 - sigma_3`` for two equal singular values (use ~1e-3 with noisy data).
+    tol : threshold on ``sigma_1 - sigma_3`` (pure rotation) and on ``sigma_1 - 1``,
+        ``1 - sigma_3`` (two equal singular values). Use ~1e-3 with noisy data.
 
     Returns
     -------
-    list of :class:`HomographySolution`, each with ``det R = +1`` (orthonormalised by SVD):
-    4 in general, ``(R1, T1, N1), (R1, -T1, -N1), (R2, T2, N2), (R2, -T2, -N2)``; 2,
-    ``(R1, +-T1, +-N1)``, for a translation along the normal; 1 for a pure rotation, with
-    ``R`` the closest rotation to ``H``, ``T = 0`` and ``n =`` :data:`NORMAL_UNKNOWN`.
+    list of :class:`HomographySolution` with ``det R = +1`` (orthonormalised by SVD):
+    4 in general, ``(R1, T1, N1), (R1, -T1, -N1), (R2, T2, N2), (R2, -T2, -N2)``;
+    2, ``(R1, +-T1, +-N1)``, for a translation along the normal (``u1 = u2``);
+    1 for a pure rotation: ``R`` closest to ``H``, ``T = 0``, ``n =`` :data:`NORMAL_UNKNOWN`.
     """
     H = np.asarray(H, dtype=float)
     if H.shape != (3, 3) or not np.all(np.isfinite(H)):
@@ -346,19 +340,21 @@ def decompose_homography(H: np.ndarray, tol: float = 1e-6) -> list[HomographySol
     U, s, Vt = np.linalg.svd(H)
     if not s[1] > 0.0:
         raise ValueError("H: degenerate homography (rank < 2)")
-    return _solutions(*_decompose(H / s[1], U, s / s[1], Vt, tol)[1:])
+    return list(
+        _solutions(*_decompose((H / s[1])[None], U[None], (s / s[1])[None], Vt[None], tol)[0][1:])
+    )
 
 
 def _admissible(Rs, Ts, Ns, m_src: np.ndarray, m_dst: np.ndarray) -> np.ndarray:
     """(k,) mask of the positive-depth tests of math.md §2."""
-    nf = np.einsum("kij,kj->ki", Rs, Ns)  # R N = n_f; and N^T R^T T = n_f^T T
+    nf = np.einsum("kij,kj->ki", Rs, Ns)  # n_f = R N, and N^T R^T T = n_f^T T
     ok = (m_src @ Ns.T).min(axis=0) > 0.0
     ok &= (m_dst @ nf.T).min(axis=0) > 0.0
     return ok & (np.einsum("ki,ki->k", nf, Ts) > -1.0)
 
 
 def _as_rays(m: np.ndarray, name: str) -> np.ndarray:
-    """(N, 3) rays with unit third component, from (N, 3) rays or (N, 2) coordinates."""
+    """(N, 3) rays with third component 1, from (N, 3) rays (third > 0) or (N, 2) points."""
     m = np.asarray(m, dtype=float)
     if m.ndim != 2 or m.shape[1] not in (2, 3) or m.shape[0] < 1:
         raise ValueError(f"{name}: expected rays of shape (N, 3) or (N, 2), got {m.shape}")
@@ -374,21 +370,12 @@ def _as_rays(m: np.ndarray, name: str) -> np.ndarray:
 def filter_positive_depth(
     solutions: list[HomographySolution], m_src: np.ndarray, m_dst: np.ndarray
 ) -> list[HomographySolution]:
-    """Keep the physically admissible solutions (math.md §2, "4 -> 2").
+    """Keep the physically admissible solutions (math.md §2, "4 -> 2"), in order.
 
     Kept if ``N^T m_src,j > 0`` and ``(R N)^T m_dst,j > 0`` for all j (positive depths in both
-    views) and ``1 + N^T R^T T > 0`` (both cameras on the same side of the plane). Ma's
-    ``N^T e3 > 0`` shortcut is not used (it fails in the paper's Section IV views).
-    Pure-rotation solutions (no normal) cannot be tested and are passed through.
-
-    Parameters
-    ----------
-    solutions : from :func:`decompose_homography`.
-    m_src, m_dst : (N, 3) normalised rays ``K^{-1} p~`` (or (N, 2)) of the two views.
-
-    Returns
-    -------
-    list of the kept solutions, in order.
+    views) and ``1 + N^T R^T T > 0`` (both cameras on the same side of the plane); not Ma's
+    ``N^T e3 > 0`` shortcut. Pure-rotation solutions (no normal) are passed through.
+    ``m_src``, ``m_dst``: (N, 3) normalised rays ``K^{-1} p~`` (or (N, 2)) of the two views.
     """
     ms, md = _as_rays(m_src, "m_src"), _as_rays(m_dst, "m_dst")
     if ms.shape != md.shape:
@@ -404,24 +391,72 @@ def filter_positive_depth(
 
 
 def _angles_deg(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """(k,) angle [deg] from each unit row of A to the closest row of B (``2 asin(|a-b|/2)``)."""
+    """(k,) angle [deg] from each unit row of A to the closest row of B, ``2 asin(|a-b|/2)``."""
     dist = np.sqrt(((A[:, None, :] - B[None, :, :]) ** 2).sum(axis=-1)).min(axis=1)
     return np.rad2deg(2.0 * np.arcsin(np.minimum(dist / 2.0, 1.0)))
 
 
-def _rotation_deg(Rs: np.ndarray) -> np.ndarray:
-    """(k,) rotation angles [deg] of stacked rotations."""
-    c = (np.trace(Rs, axis1=-2, axis2=-1) - 1.0) / 2.0
-    return np.rad2deg(np.arctan2(np.linalg.norm(vee(Rs), axis=-1), c))
-
-
-def _pick(score: np.ndarray, amax: float) -> tuple[int, float, int, float, bool]:
-    """Best index and score, runner-up index and score (inf), and whether the gap is clear."""
+def _pick(score: np.ndarray, floor: float) -> tuple[int, float, int, float, bool]:
+    """Best index and score, runner-up index and score (inf if none), and whether the
+    runner-up is clearly worse: ``runner >= max(floor, 2 * best)``."""
     sc = score.tolist()
     k = min(range(len(sc)), key=sc.__getitem__)
     k2 = min((j for j in range(len(sc)) if j != k), key=sc.__getitem__, default=-1)
     runner = sc[k2] if k2 >= 0 else float("inf")
-    return k, sc[k], k2, runner, runner >= max(amax, 2.0 * sc[k])
+    return k, sc[k], k2, runner, runner >= max(floor, 2.0 * sc[k])
+
+
+_NAN = float("nan")
+_NO_BASELINE = (
+    "the auxiliary view has no baseline (it is a pure rotation of the initial view) and gives "
+    "no plane normal; take it after a sideways camera translation of 5-10% of the distance"
+)
+
+
+def _by_aux_normal(cands: tuple[HomographySolution, ...], aux, amax: float):
+    """General case: the (i, f) solution whose normal best matches an auxiliary one."""
+    if aux is None:
+        if len(cands) > 1:
+            raise ValueError(f"{len(cands)} admissible solutions for H_if, and {_NO_BASELINE}")
+        return cands[0], _NAN, _NAN, _NAN, (_NO_BASELINE,)
+    Ns = np.stack([c.n for c in cands])
+    k, angle, k2, runner, clear = _pick(_angles_deg(Ns, aux[1]), amax)
+    if len(cands) == 1:
+        w = f"the auxiliary view disagrees with the unique solution's normal by {angle:.3g} deg"
+        return cands[0], angle, _NAN, _NAN, (w,) if angle >= amax else ()
+    if angle >= amax:
+        raise ValueError(
+            f"the auxiliary view confirms no solution: best normal match {angle:.3g} deg >= "
+            f"{amax:g} deg (noise, or the views are inconsistent)"
+        )
+    if clear:
+        return cands[k], angle, runner, _NAN, ()
+    spread = float(_angles_deg(Ns[k : k + 1], Ns[k2 : k2 + 1])[0])
+    if spread >= amax:
+        raise ValueError(
+            f"the auxiliary view does not disambiguate the decomposition: normal matches "
+            f"{angle:.3g} deg (best) and {runner:.3g} deg (runner-up); e.g. its camera centre "
+            "equals, or is close to, the final one"
+        )
+    w = f"the admissible solutions nearly coincide (normals {spread:.3g} deg apart)"
+    return cands[k], angle, runner, _NAN, (w,)
+
+
+def _by_aux_translation(R: np.ndarray, aux, amax: float, case: str):
+    """Pure rotation: ``n_i`` from the auxiliary solution with the smallest rotation."""
+    if aux is None:
+        raise ValueError(f"H_if is a pure rotation ({case}), and {_NO_BASELINE}")
+    Ra, Na = aux
+    rot = np.arctan2(np.linalg.norm(vee(Ra), axis=-1), (np.trace(Ra, 0, 1, 2) - 1.0) / 2.0)
+    l, best, _, runner, clear = _pick(np.rad2deg(rot), 0.0)
+    if best >= amax or not clear:
+        raise ValueError(
+            f"H_if is a pure rotation ({case}), so n_i must come from the auxiliary view, "
+            "assumed to be a pure translation of the initial camera; but its admissible "
+            f"solutions rotate by {best:.3g} and {runner:.3g} deg (limit {amax:g} deg)"
+        )
+    w = f"n_i from the auxiliary view, assumed a pure translation (its rotation: {best:.3g} deg)"
+    return HomographySolution(R, np.zeros(3), Na[l]), _NAN, _NAN, best, (w,)
 
 
 def decompose_with_auxiliary(
@@ -435,133 +470,71 @@ def decompose_with_auxiliary(
 ) -> HomographyDecomposition:
     """``R_fi``, ``t_fi/d_i`` and ``n_i`` from the initial, desired and auxiliary images.
 
-    ``H_if`` and ``H_ia`` are estimated and normalised (:func:`euclidean_homography`),
-    decomposed and filtered (:func:`filter_positive_depth`, all points, both views). Both are
-    written in ``F_i``, so the true ``n_i`` is in both admissible sets: ``(k*, l*) = argmin
-    ||N_k - N'_l||``. Accepted if that angle is below ``max_normal_angle_deg`` and the best
-    competing (i, f) solution's angle is at least ``max(max_normal_angle_deg, 2 * best)``, or
-    if the competing normal is itself within ``max_normal_angle_deg`` of the chosen one (the
-    solutions nearly coincide near a translation along the normal; a warning is added). A
-    unique admissible (i, f) solution is taken as is (the auxiliary angle is only reported).
+    ``H_if`` and ``H_ia`` are estimated as in :func:`euclidean_homography`, decomposed and
+    filtered (:func:`filter_positive_depth`, all points in both views). Both are written in
+    ``F_i``, so the true ``n_i`` is in both admissible sets: ``(k*, l*) = argmin ||N_k - N'_l||``
+    is accepted if its angle is below ``max_normal_angle_deg`` and the best competing (i, f)
+    solution's is at least ``max(max_normal_angle_deg, 2 * best)``, or if the two (i, f)
+    normals are themselves closer than ``max_normal_angle_deg`` (near a translation along the
+    normal; warning). A unique admissible (i, f) solution is taken as is.
 
-    Pure rotation (``sigma_1 - sigma_3 < tol_pure_rotation``; ``"trivial"`` if also ``H = I``
-    within it): ``R_fi`` = closest rotation to ``H`` (``I`` if trivial), ``T = 0``, and ``n_i``
-    from the admissible (i, a) solution whose rotation is closest to identity. This **assumes
-    that the auxiliary view is a pure translation of the initial camera**: that rotation must
-    be below ``max_normal_angle_deg`` and the runner-up's at least ``max(max, 2 * best)``.
+    Pure rotation (``sigma_1 - sigma_3 < tol_pure_rotation``; ``"trivial"`` if also
+    ``max|H - I| < tol_pure_rotation``): ``R_fi`` = closest rotation to ``H`` (``I`` if
+    trivial), ``T = 0``, and ``n_i`` from the admissible (i, a) solution with the smallest
+    rotation. This **assumes that the auxiliary view is a pure translation of the initial
+    camera**: that rotation must be below ``max_normal_angle_deg`` and half the runner-up's.
 
     Parameters
     ----------
     K : (3, 3) intrinsics.
-    p_initial, p_desired, p_auxiliary : (N, 2) image points (N >= 4, same order, no three
-        collinear) of the views i, f and a, in K's coordinates.
-    tol_pure_rotation : threshold on ``sigma_1 - sigma_3`` (~1e-3 with noisy images).
+    p_initial, p_desired, p_auxiliary : (N, 2) image points of views i, f, a in K's
+        coordinates (N >= 4, same order, no three collinear).
+    tol_pure_rotation : threshold on singular values (~1e-3 with noisy images).
     max_normal_angle_deg : acceptance threshold [deg], see above.
-
-    Returns
-    -------
-    :class:`HomographyDecomposition`.
 
     Raises
     ------
     ValueError
         Invalid input (shapes, NaN/inf, ``K``, collinear or repeated points, inconsistent
-        depth signs), no admissible solution, or an auxiliary view that does not
-        disambiguate (e.g. its centre equals the final one, or it has no baseline).
+        depth signs), no admissible solution, or an auxiliary view that does not disambiguate
+        (e.g. its centre equals the final one, or it has no baseline when one is needed).
     """
-    K = validate_intrinsics(K)
-    pts = _points(("p_initial", p_initial), ("p_desired", p_desired), ("p_auxiliary", p_auxiliary))
-    m2 = [normalize(K, p) for p in pts]
-    ci, cf, ca = (_condition(m, nm, _COLLINEAR_TOL) for m, nm in zip(m2, _VIEWS, strict=True))
-    mi, mf, ma = (_rays(m) for m in m2)
-    H, U, s, Vt = _normalise(_dlt(ci, cf), mi, mf, "initial -> desired")
-    Ha, Ua, sa, Vta = _normalise(_dlt(ci, ca), mi, ma, "initial -> auxiliary")
-    tol, amax, nan = tol_pure_rotation, max_normal_angle_deg, float("nan")
-    case, Rs, Ts, Ns = _decompose(H, U, s, Vt, tol)
-    case_a, Ras, Tas, Nas = _decompose(Ha, Ua, sa, Vta, tol)
-    no_baseline = case_a == "pure_rotation"
-    why = (
-        "the auxiliary view has no baseline w.r.t. the initial one (pure rotation, sigma_1 - "
-        f"sigma_3 = {sa[0] - sa[2]:.3g} < {tol:g}) and gives no plane normal; translate the "
-        "camera sideways (5-10% of the distance) to take it"
-    )
-    if not no_baseline:
-        keep = _admissible(Ras, Tas, Nas, mi, ma)
-        Ras, Nas = Ras[keep], Nas[keep]
-        if Ras.shape[0] == 0:
-            raise ValueError("initial -> auxiliary: no decomposition passes the depth tests")
-    warns: list[str] = []
-    angle = runner = aux_rot = nan
-
+    names = ("p_initial", "p_desired", "p_auxiliary")
+    m2 = normalize(validate_intrinsics(K), _points(names, p_initial, p_desired, p_auxiliary))
+    m = _rays(m2)
+    Hs, Us, ss, Vts = _normalise(_dlt(*_condition(m2, names)), m, ("H_if", "H_ia"))
+    tol, amax = tol_pure_rotation, max_normal_angle_deg
+    (case, Rs, Ts, Ns), (case_a, Ra, Ta, Na) = _decompose(Hs, Us, ss, Vts, tol)
+    aux = None  # admissible (R', N') of H_ia, if it has a baseline
+    if case_a != "pure_rotation":
+        keep = _admissible(Ra, Ta, Na, m[0], m[2])
+        if not np.any(keep):
+            raise ValueError("H_ia: no decomposition passes the positive-depth tests")
+        aux = Ra[keep], Na[keep]
     if case == "pure_rotation":
-        if no_baseline:
-            raise ValueError("initial -> desired is a pure rotation, and " + why)
-        R = Rs[0]
-        if float(np.abs(H - np.eye(3)).max()) < tol:
-            case, R = "trivial", np.eye(3)
-        l, aux_rot, _, rot2, clear = _pick(_rotation_deg(Ras), amax)
-        if aux_rot >= amax or not clear:
-            raise ValueError(
-                f"initial -> desired is a {case} case, so n_i must come from the auxiliary "
-                "view, assumed to be a pure translation of the initial camera; but its "
-                f"admissible solutions rotate by {aux_rot:.3g} (best) and {rot2:.3g} deg "
-                f"(threshold {amax:g} deg): rotated or too small auxiliary motion"
-            )
-        warns.append(
-            "n_i taken from the auxiliary view, assumed to be a pure translation of the "
-            f"initial camera (its estimated rotation: {aux_rot:.3g} deg)"
-        )
-        chosen = HomographySolution(R, np.zeros(3), Nas[l])
-        candidates = (HomographySolution(R, np.zeros(3), NORMAL_UNKNOWN),)
+        if float(np.abs(Hs[0] - np.eye(3)).max()) < tol:
+            case, Rs = "trivial", np.eye(3)[None]
+        result = _by_aux_translation(Rs[0], aux, amax, case)
+        cands = (HomographySolution(Rs[0], np.zeros(3), NORMAL_UNKNOWN),)
     else:
-        keep = _admissible(Rs, Ts, Ns, mi, mf)
-        Rs, Ts, Ns = Rs[keep], Ts[keep], Ns[keep]
-        candidates = tuple(_solutions(Rs, Ts, Ns))
-        k = 0
-        if not candidates:
-            raise ValueError("initial -> desired: no decomposition passes the depth tests")
-        if no_baseline:
-            if len(candidates) > 1:
-                raise ValueError(f"{len(candidates)} admissible solutions, and " + why)
-            warns.append(why)
-        else:
-            k, angle, k2, r, clear = _pick(_angles_deg(Ns, Nas), amax)
-            if len(candidates) == 1:
-                if angle >= amax:
-                    warns.append(
-                        f"the auxiliary view disagrees with the unique solution by {angle:.3g} deg"
-                    )
-            else:
-                runner = r
-                if angle >= amax:
-                    raise ValueError(
-                        f"the auxiliary view confirms no solution: best normal match "
-                        f"{angle:.3g} deg >= {amax:g} deg (noise or inconsistent views)"
-                    )
-                if not clear:
-                    spread = float(_angles_deg(Ns[k : k + 1], Ns[k2 : k2 + 1])[0])
-                    if spread >= amax:
-                        raise ValueError(
-                            "the auxiliary view does not disambiguate the decomposition: normal "
-                            f"matches {angle:.3g} deg (best) and {runner:.3g} deg (runner-up); "
-                            "e.g. its camera centre equals (or is close to) the final one"
-                        )
-                    warns.append(
-                        f"the admissible solutions nearly coincide (normals "
-                        f"{spread:.3g} deg apart, near translation along the normal)"
-                    )
-        chosen = candidates[k]
-
+        keep = _admissible(Rs, Ts, Ns, m[0], m[1])
+        cands = _solutions(Rs[keep], Ts[keep], Ns[keep])
+        if not cands:
+            raise ValueError("H_if: no decomposition passes the positive-depth tests")
+        result = _by_aux_normal(cands, aux, amax)
+    sol, angle, runner, aux_rot, warns = result
     return HomographyDecomposition(
-        chosen, H, Ha, case, angle, runner, aux_rot, len(candidates), candidates, mi, tuple(warns)
-    )
+        solution=sol, H=Hs[0], H_aux=Hs[1], case=case, normal_angle_deg=angle,
+        runner_up_angle_deg=runner, aux_rotation_deg=aux_rot, n_admissible=len(cands),
+        candidates=cands, m_initial=m[0], warnings=warns,
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------- §3 scaled reconstruction
 
 
 def _inverse_scaled_depths(n_i: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """``n_i^T m_j`` (> 0 required) for validated rays ``m``."""
+    """``n_i^T m_j`` (must be > 0) for validated rays ``m``."""
     n = np.asarray(n_i, dtype=float)
     if n.shape != (3,) or not np.all(np.isfinite(n)):
         raise ValueError(f"n_i: expected a finite (3,) vector, got shape {n.shape}")
@@ -577,17 +550,11 @@ def _inverse_scaled_depths(n_i: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 
 def scaled_depths(n_i: np.ndarray, m_i: np.ndarray) -> np.ndarray:
-    """Scaled depths ``Z_j^i / d_i = 1 / (n_i^T m_j)`` in the initial view (math.md §3).
+    """(N,) scaled depths ``Z_j^i / d_i = 1 / (n_i^T m_j)`` in the initial view (math.md §3).
 
-    Parameters
-    ----------
-    n_i : (3,) unit plane normal in ``F_i`` (into the object).
-    m_i : (N, 3) normalised rays ``K^{-1} p~`` (rescaled to a unit third component, which
-        must be positive) or (N, 2) normalised coordinates.
-
-    Returns
-    -------
-    (N,) ``Z_j / d_i`` [1]. ``ValueError`` if some ``n_i^T m_j <= 0`` or ``n_i`` is not unit.
+    ``n_i``: (3,) unit normal in ``F_i`` (into the object). ``m_i``: (N, 3) rays ``K^{-1} p~``
+    (rescaled to third component 1, which must be positive) or (N, 2) normalised points.
+    Raises ``ValueError`` if ``n_i`` is not unit or some ``n_i^T m_j <= 0``.
     """
     return 1.0 / _inverse_scaled_depths(n_i, _as_rays(m_i, "m_i"))
 
@@ -602,17 +569,11 @@ def scaled_points(n_i: np.ndarray, m_i: np.ndarray) -> np.ndarray:
 
 
 def depth_ratios(H: np.ndarray, m_i: np.ndarray, n_i: np.ndarray) -> np.ndarray:
-    """Scaled depths in a current view c: ``Z_j^c / d_i = e3^T H m_j / (n_i^T m_j)``.
+    """(N,) scaled depths in a current view c, ``Z_j^c / d_i = e3^T H m_j / (n_i^T m_j)``.
 
-    Parameters
-    ----------
-    H : (3, 3) Euclidean homography initial -> current from :func:`euclidean_homography`.
-    m_i : (N, 3) or (N, 2) normalised rays of the initial view.
-    n_i : (3,) unit plane normal in ``F_i``.
-
-    Returns
-    -------
-    (N,) ``Z_j^c / d_i`` [1]. ``ValueError`` if a point is behind either camera.
+    ``H``: (3, 3) Euclidean homography initial -> current from :func:`euclidean_homography`
+    (no decomposition needed). ``m_i``, ``n_i`` as in :func:`scaled_depths`.
+    Raises ``ValueError`` if a point is behind either camera.
     """
     H = np.asarray(H, dtype=float)
     if H.shape != (3, 3) or not np.all(np.isfinite(H)):

@@ -186,7 +186,8 @@ def _assess(K, bounds, m_i, n_i, specs, s_grid):
     dp = np.concatenate([e[1] for e in evals])
     R_d = np.concatenate([path_rotations(sp, s_grid) for sp in specs])
     w = np.repeat(np.stack([sp.w for sp in specs]), S, axis=0)
-    x, _, zr = reference_features(K, m_i, n_i, w, R_d, p, dp)
+    with np.errstate(divide="ignore", invalid="ignore"):  # infeasible candidates may hit Z = 0
+        x, _, zr = reference_features(K, m_i, n_i, w, R_d, p, dp)
     C = len(specs)
     if bounds is not None:
         margins = bounds_margin(x, bounds).reshape(C, -1).min(axis=1)

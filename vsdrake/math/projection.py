@@ -23,6 +23,9 @@ __all__ = [
     "inside_bounds",
     "bounds_margin",
     "paper_intrinsics",
+    "camera_image",
+    "visibility",
+    "frame_noise",
 ]
 
 
@@ -219,3 +222,27 @@ def bounds_margin(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
     du = np.minimum(p[..., 0] - b[0, 0], b[0, 1] - p[..., 0])
     dv = np.minimum(p[..., 1] - b[1, 0], b[1, 1] - p[..., 1])
     return np.minimum(du, dv)
+
+
+def camera_image(K: np.ndarray, p_CP: np.ndarray) -> np.ndarray:
+    """What a camera measures: image points (N, 2) of camera-frame points (N, 3).
+
+    Unlike :func:`project` it never raises: a point in the focal plane is projected with
+    ``|Z| = 1e-12`` (check the depth to know whether a point is actually visible).
+    """
+    Z = p_CP[:, 2]
+    Z = np.where(np.abs(Z) < 1e-12, 1e-12, Z)
+    mx, my = p_CP[:, 0] / Z, p_CP[:, 1] / Z
+    return np.column_stack([K[0, 0] * mx + K[0, 1] * my + K[0, 2], K[1, 1] * my + K[1, 2]])
+
+
+def visibility(K: np.ndarray, p_CP: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
+    """Boolean (N,): the point is in front of the camera and inside the image bounds."""
+    return (p_CP[:, 2] > 0.0) & inside_bounds(camera_image(K, p_CP), image_bounds)
+
+
+def frame_noise(std: float, seed: int, frame: int, size: int) -> np.ndarray:
+    """Gaussian image noise of one camera frame, reproducible from ``(seed, frame)``."""
+    if std == 0.0:
+        return np.zeros(size)
+    return np.random.default_rng([int(seed), int(frame)]).normal(0.0, std, size)

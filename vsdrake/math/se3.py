@@ -299,11 +299,20 @@ def body_twist_pose_rate(x: np.ndarray, V_C: np.ndarray, unit_gain: float = 1.0)
     ox, oy, oz = V_C[0], V_C[1], V_C[2]
     n2 = w * w + x1 * x1 + y1 * y1 + z1 * z1
     c = unit_gain * (1.0 - n2)
-    dq = np.array([
+    dq = (
         0.5 * (-x1 * ox - y1 * oy - z1 * oz) + c * w,
         0.5 * (w * ox + y1 * oz - z1 * oy) + c * x1,
         0.5 * (w * oy + z1 * ox - x1 * oz) + c * y1,
         0.5 * (w * oz + x1 * oy - y1 * ox) + c * z1,
-    ])
-    R = rotation_from_quaternion(x[:4])
-    return np.concatenate([dq, R @ V_C[3:]])
+    )
+    # p_dot = R(q) v, with R(q) of the normalised quaternion written out (hot path)
+    s = 1.0 / n2
+    vx, vy, vz = V_C[3], V_C[4], V_C[5]
+    xx, yy, zz = x1 * x1, y1 * y1, z1 * z1
+    xy, xz, yz, wx, wy, wz = x1 * y1, x1 * z1, y1 * z1, w * x1, w * y1, w * z1
+    dp = (
+        (1.0 - 2.0 * s * (yy + zz)) * vx + 2.0 * s * (xy - wz) * vy + 2.0 * s * (xz + wy) * vz,
+        2.0 * s * (xy + wz) * vx + (1.0 - 2.0 * s * (xx + zz)) * vy + 2.0 * s * (yz - wx) * vz,
+        2.0 * s * (xz - wy) * vx + 2.0 * s * (yz + wx) * vy + (1.0 - 2.0 * s * (xx + yy)) * vz,
+    )
+    return np.array([*dq, *dp])

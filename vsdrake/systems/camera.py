@@ -7,8 +7,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from ..math.projection import inside_bounds, validate_intrinsics, validate_target_points
-from ..math.se3 import invert_pose
+from ..math.projection import (
+    camera_image,
+    frame_noise,
+    validate_intrinsics,
+    validate_target_points,
+    visibility,
+)
 
 __all__ = ["CameraProjection"]
 
@@ -46,6 +51,8 @@ class CameraProjection(LeafSystem):
         self._K = validate_intrinsics(K)
         P = validate_target_points(points_O)
         self._P_W = (np.asarray(X_WO, float)[:3, :3] @ P.T).T + np.asarray(X_WO, float)[:3, 3]
+        self._P_W_T = np.ascontiguousarray(self._P_W.T)
+        self._identity = RigidTransform()
         self._bounds = np.asarray(image_bounds, dtype=float)
         if noise_std < 0.0 or not np.isfinite(noise_std):
             raise ValueError(f"noise_std must be >= 0, got {noise_std}")
@@ -63,30 +70,17 @@ class CameraProjection(LeafSystem):
         return self._P_W.shape[0]
 
     def _points_C(self, context) -> np.ndarray:
-        X_CW = invert_pose(self._pose.Eval(context).GetAsMatrix4())
-        return self._P_W @ X_CW[:3, :3].T + X_CW[:3, 3]
-
-    def _image(self, p_C: np.ndarray) -> np.ndarray:
-        Z = p_C[:, 2]
-        Z = np.where(np.abs(Z) < 1e-12, 1e-12, Z)  # a point in the focal plane: no NaN
-        m = p_C[:, :2] / Z[:, None]
-        K = self._K
-        return np.column_stack(
-            [K[0, 0] * m[:, 0] + K[0, 1] * m[:, 1] + K[0, 2], K[1, 1] * m[:, 1] + K[1, 2]]
-        )
+        return self._pose.Eval(context).InvertAndCompose(self._identity).multiply(self._P_W_T).T
 
     def _calc_features(self, context, output):
-        p = self._image(self._points_C(context)).ravel()
+        p = camera_image(self._K, self._points_C(context)).ravel()
         if self._noise_std > 0.0:
             frame = int(round(context.get_time() / self._period))
-            rng = np.random.default_rng([self._seed, frame])
-            p = p + rng.normal(0.0, self._noise_std, p.shape)
+            p = p + frame_noise(self._noise_std, self._seed, frame, p.size)
         output.SetFromVector(p)
 
     def _calc_depth(self, context, output):
         output.SetFromVector(self._points_C(context)[:, 2])
 
     def _calc_visible(self, context, output):
-        p_C = self._points_C(context)
-        ok = (p_C[:, 2] > 0.0) & inside_bounds(self._image(p_C), self._bounds)
-        output.SetFromVector(ok.astype(float))
+        output.SetFromVector(visibility(self._K, self._points_C(context), self._bounds) * 1.0)

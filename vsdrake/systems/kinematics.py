@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..math.se3 import body_twist_pose_rate, pose_matrix_from_vector, pose_vector_from_matrix
+from ..math.se3 import body_twist_pose_rate, pose_vector_from_matrix
 
-__all__ = ["CameraKinematics"]
+__all__ = ["CameraKinematics", "PoseVectorToTransform"]
 
 
 class CameraKinematics(LeafSystem):
@@ -64,7 +65,45 @@ class CameraKinematics(LeafSystem):
         derivatives.get_mutable_vector().SetFromVector(body_twist_pose_rate(x, V))
 
     def _calc_pose(self, context, output):
-        output.set_value(RigidTransform(pose_matrix_from_vector(self._pose_vector(context))))
+        x = self._pose_vector(context)
+        output.set_value(RigidTransform(Quaternion(x[:4]), x[4:]))
 
     def _calc_pose_vector(self, context, output):
         output.SetFromVector(self._pose_vector(context))
+
+
+class PoseVectorToTransform(LeafSystem):
+    """Converts a pose vector to a ``RigidTransform`` (and a normalised pose vector).
+
+    .. pydrake_system::
+
+        name: PoseVectorToTransform
+        input_ports:
+        - X_WC_vector_in
+        output_ports:
+        - X_WC
+        - X_WC_vector
+
+    - ``X_WC_vector_in`` (7): ``[qw, qx, qy, qz, x, y, z]`` (quaternion of any norm > 0).
+    - ``X_WC`` (abstract ``RigidTransform``) and ``X_WC_vector`` (7, unit quaternion).
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._in = self.DeclareVectorInputPort("X_WC_vector_in", 7)
+        self.DeclareAbstractOutputPort(
+            "X_WC", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose
+        )
+        self.DeclareVectorOutputPort("X_WC_vector", 7, self._calc_vector)
+
+    def _unit(self, context) -> np.ndarray:
+        x = self._in.Eval(context).copy()
+        x[:4] /= np.linalg.norm(x[:4])
+        return x
+
+    def _calc_pose(self, context, output):
+        x = self._unit(context)
+        output.set_value(RigidTransform(Quaternion(x[:4]), x[4:]))
+
+    def _calc_vector(self, context, output):
+        output.SetFromVector(self._unit(context))

@@ -1,0 +1,126 @@
+"""The paper's Simulations 1 and 2 (Allotta & Fioravanti, Section VI) with planned IBVS.
+
+Each task of ``builtin_suite("paper")`` is planned from its synthesised images and servoed with
+the adaptive controller (``ControllerConfig(depth_mode=...)``, the plane law L2 by default) on
+the free-flying camera. The controller's prior guess of the distance ``d_i`` from the initial
+camera to the target plane is deliberately wrong: ``--distance-guess-factor`` times the true
+one. Only this *set-up* uses ground truth (the true ``d_i`` from the task's initial pose, via
+:func:`vsdrake.analysis.plane_distance`); the planner and the controller see the images and the
+wrong guess only.
+
+Writes, per simulation, the figures of the paper's Figs. 2-5 (views, camera twist, image and
+depth-estimate errors, image and 3D trajectories; see
+:func:`vsdrake.plotting.save_run_figures`) and ``summary.json`` with the convergence metrics::
+
+    python examples/paper_simulations.py --out out/paper_simulations
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from diagrams.servo_loops import build_planned_ibvs
+from vsdrake.analysis import compute_metrics, plane_distance
+from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
+from vsdrake.plotting import save_run_figures
+from vsdrake.scenario import scenario_from_task
+from vsdrake.simulation import RunOptions, simulate
+from vsdrake.suites import builtin_suite
+
+NAME = "paper_simulations"
+TASKS = ("paper_sim1", "paper_sim2")
+METRIC_KEYS = ("status", "converged", "message", "final_position_error_m",
+               "final_rotation_error_deg", "final_feature_error", "max_tracking_error",
+               "final_depth_estimate_error", "plan_variant", "plan_duration_s", "sim_time_s",
+               "time_to_converge_s", "left_image", "peak_linear_speed_mps",
+               "peak_angular_speed_radps")
+
+
+def _jsonable(x):
+    """Non-finite floats -> None (strict JSON)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+def depth_error_at(record, t: float) -> float:
+    """Largest relative depth-estimate error ``|Z^/Z - 1|`` at the first frame at or after t."""
+    k = min(int(np.searchsorted(record.t, t)), len(record.t) - 1)
+    return float(np.max(np.abs(record.depth_estimate[k] / record.depth[k] - 1.0)))
+
+
+def run_simulation(suite, task, args) -> dict:
+    """Simulate one task; returns its summary entry (metrics, set-up, figure paths)."""
+    d_i = plane_distance(task.X_OC_initial, suite.points_O)  # ground truth: set-up only
+    config = ControllerConfig(depth_mode=args.depth_mode, gain=args.gain,
+                              distance_guess_m=args.distance_guess_factor * d_i)
+    loop = build_planned_ibvs(scenario_from_task(suite, task), config)
+    record = simulate(loop, RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time))
+    metrics = compute_metrics(record)
+    figures = save_run_figures(record, args.out)
+    t_f = record.info["plan_duration_s"]
+    return {
+        "name": task.name,
+        "true_distance_m": d_i,
+        "distance_guess_m": config.distance_guess_m,
+        "depth_mode": config.depth_mode,
+        **{k: metrics[k] for k in METRIC_KEYS},
+        "initial_depth_estimate_error": depth_error_at(record, 0.0),
+        "depth_estimate_error_at_plan_end": depth_error_at(record, t_f),
+        "figures": [str(p) for p in figures],
+    }
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default=f"out/{NAME}", help="directory for figures and summary.json")
+    p.add_argument("--tasks", nargs="+", choices=TASKS, default=list(TASKS))
+    p.add_argument("--distance-guess-factor", type=float, default=0.5,
+                   help="controller's guess of d_i as a multiple of the true d_i")
+    p.add_argument("--depth-mode", choices=DEPTH_MODES, default="plane")
+    p.add_argument("--gain", type=float, default=ControllerConfig().gain, help="k [1/s]")
+    p.add_argument("--settle-time", type=float, default=RunOptions().settle_time_s,
+                   help="simulated time after the plan [s]")
+    p.add_argument("--max-time", type=float, default=None,
+                   help="hard limit of the simulated time [s] (short runs)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if not args.distance_guess_factor > 0.0:
+        raise SystemExit("--distance-guess-factor must be > 0")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    suite = builtin_suite("paper")
+    runs = [run_simulation(suite, suite.task(name), args) for name in args.tasks]
+    summary = {"example": NAME, "distance_guess_factor": args.distance_guess_factor,
+               "depth_mode": args.depth_mode, "runs": runs}
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    for r in runs:
+        print(f"{r['name']}: {r['status']} (plan '{r['plan_variant']}', "
+              f"t_f = {r['plan_duration_s']:.2f} s, ran {r['sim_time_s']:.2f} s); "
+              f"d_i guess {r['distance_guess_m']:.3g} m vs true {r['true_distance_m']:.3g} m")
+        print(f"  final error {r['final_position_error_m']:.2e} m, "
+              f"{r['final_rotation_error_deg']:.2e} deg; max tracking error "
+              f"{r['max_tracking_error']:.2e}; depth-estimate error {100 * r['initial_depth_estimate_error']:.0f}% "
+              f"at t=0, {100 * r['depth_estimate_error_at_plan_end']:.2f}% at t_f, "
+              f"{100 * r['final_depth_estimate_error']:.2f}% at the end")
+        for f in r["figures"]:
+            print(f"  figure {f}")
+    print(f"summary {out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

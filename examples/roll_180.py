@@ -1,0 +1,153 @@
+"""A 180 deg roll about the optical axis: planned IBVS versus classical IBVS.
+
+Task ``roll_180`` of ``builtin_suite("roll")``: the camera 1 m in front of the paper's 0.4 m
+square, fronto-parallel, rolled by 180 deg; the goal is the same position with no roll. It is
+the textbook failure of classical IBVS (Chaumette, "Potential problems of stability and
+convergence in image-based and position-based visual servoing", 1998): the straight-line image
+paths through the image centre ask for a pure retreat along the optical axis, so the camera
+backs away (at its speed bound) without rotating. The planned method rotates along the planned
+image paths and converges.
+
+Both loops use the same controller, depth estimation (from the homography) and camera; the
+classical run uses an unbounded sensor (``on_leave_image="continue"``) and stops after
+``--classical-time`` seconds. Writes ``roll_180_image_paths.png`` (both image trajectories),
+``roll_180_distance.png`` (distance to the target and rotation error vs time),
+``roll_180_velocities.png`` and ``summary.json``::
+
+    python examples/roll_180.py --out out/roll_180
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
+from vsdrake.analysis import compute_metrics
+from vsdrake.math.servo import ControllerConfig
+from vsdrake.plotting import (
+    DPI,
+    camera_distance,
+    plot_angular_velocity,
+    plot_camera_distance,
+    plot_image_trajectories,
+    plot_linear_velocity,
+    plot_rotation_error,
+    rotation_error_deg,
+)
+from vsdrake.scenario import scenario_from_task
+from vsdrake.simulation import RunOptions, simulate
+from vsdrake.suites import builtin_suite
+
+NAME = "roll_180"
+METHODS = ("planned", "classical")
+METRIC_KEYS = ("status", "converged", "message", "final_position_error_m",
+               "final_rotation_error_deg", "max_distance_m", "left_image", "sim_time_s",
+               "time_to_converge_s", "plan_variant", "plan_duration_s",
+               "peak_linear_speed_mps", "peak_angular_speed_radps")
+
+
+def _jsonable(x):
+    """Non-finite floats -> None (strict JSON)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+def run_both(args) -> dict:
+    """Simulate the planned and the classical loop; returns ``{method: record}``."""
+    suite = builtin_suite("roll")
+    scenario = scenario_from_task(suite, suite.task(NAME))
+    config = ControllerConfig(gain=args.gain)
+    planned = simulate(build_planned_ibvs(scenario, config),
+                       RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time))
+    classical = simulate(build_classical_ibvs(scenario, config),
+                         RunOptions(on_leave_image="continue", max_time_s=args.classical_time))
+    return {"planned": planned, "classical": classical}
+
+
+def save_figures(records: dict, out: Path) -> list[Path]:
+    paths = []
+    fig = Figure(figsize=(12, 5.4), layout="constrained")
+    for ax, m in zip(fig.subplots(1, 2), METHODS, strict=True):
+        plot_image_trajectories(ax, records[m], title=f"{m} IBVS")
+    fig.suptitle("roll 180 deg about the optical axis: image trajectories")
+    paths.append(out / f"{NAME}_image_paths.png")
+    fig.savefig(paths[-1], dpi=DPI)
+
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    a, b = fig.subplots(1, 2)
+    for m, style in zip(METHODS, ("-", "--"), strict=True):
+        plot_camera_distance(a, records[m], label=m, ls=style)
+        plot_rotation_error(b, records[m], label=m, ls=style)
+    a.set_title("distance from the camera to the target centre")
+    b.set_title("rotation error")
+    fig.suptitle("roll 180 deg: classical IBVS backs away without rotating")
+    paths.append(out / f"{NAME}_distance.png")
+    fig.savefig(paths[-1], dpi=DPI)
+
+    fig = Figure(figsize=(11, 7.5), layout="constrained")
+    axes = fig.subplots(2, 2, sharey="col")
+    for row, m in zip(axes, METHODS, strict=True):
+        plot_linear_velocity(row[0], records[m], f"{m}: translational velocity")
+        plot_angular_velocity(row[1], records[m], f"{m}: angular velocity")
+    fig.suptitle("roll 180 deg: camera twist (camera frame)")
+    paths.append(out / f"{NAME}_velocities.png")
+    fig.savefig(paths[-1], dpi=DPI)
+    return paths
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default=f"out/{NAME}", help="directory for figures and summary.json")
+    p.add_argument("--classical-time", type=float, default=20.0,
+                   help="simulated time of the classical run [s]")
+    p.add_argument("--settle-time", type=float, default=RunOptions().settle_time_s,
+                   help="planned run: simulated time after the plan [s]")
+    p.add_argument("--max-time", type=float, default=None,
+                   help="planned run: hard limit of the simulated time [s]")
+    p.add_argument("--gain", type=float, default=ControllerConfig().gain, help="k [1/s]")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    records = run_both(args)
+    summary = {"example": NAME, "task": NAME}
+    for m, rec in records.items():
+        metrics = compute_metrics(rec)
+        summary[m] = {
+            **{k: metrics[k] for k in METRIC_KEYS},
+            "initial_distance_m": float(camera_distance(rec)[0]),
+            "final_distance_m": float(camera_distance(rec)[-1]),
+            "min_rotation_error_deg": float(np.min(rotation_error_deg(rec))),
+        }
+    summary["figures"] = [str(p) for p in save_figures(records, out)]
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    for m in METHODS:
+        s = summary[m]
+        print(f"{m}: {s['status']} after {s['sim_time_s']:.1f} s: final error "
+              f"{s['final_position_error_m']:.2e} m, {s['final_rotation_error_deg']:.2e} deg; "
+              f"distance to the target {s['initial_distance_m']:.2f} m -> "
+              f"max {s['max_distance_m']:.2f} m -> final {s['final_distance_m']:.2f} m; "
+              f"smallest rotation error {s['min_rotation_error_deg']:.1f} deg")
+    for f in summary["figures"]:
+        print(f"figure {f}")
+    print(f"summary {out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

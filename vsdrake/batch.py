@@ -1,0 +1,354 @@
+"""Run a task suite in parallel through a ``concurrent.futures.Executor``, streaming results.
+
+:func:`run_suite` is what ``vsdrake run`` executes. Each task is one call of a task function
+(by default :func:`vsdrake.runner.run_task`) on a one-task copy of the suite, submitted to
+
+* a local :class:`~concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
+  (``spawn`` start method: no fork of a process holding Drake or threads), the default;
+* a Dask cluster (``scheduler="tcp://host:8786"``): ``distributed.Client(address)
+  .get_executor()``, a ``concurrent.futures``-compatible executor (``pip install
+  'vsdrake[dask]'``; the workers must be able to import vsdrake);
+* any executor the caller passes (``executor=``; the caller owns and shuts it down);
+* or, with ``workers=0``, the calling process itself (debugging, profiling).
+
+At most as many tasks as the executor has worker slots are *in flight* (submitted, not yet
+finished) at any time, so in-flight means running, and an interruption loses at most that
+many tasks.
+
+Results
+    A result depends only on ``(task, config)``: the numbers are the same whatever the
+    executor and the number of workers, and the final JSON ``OUT`` (``{"results": [...]}``)
+    is always in task order. Every finished result is appended to the JSON Lines stream
+    :func:`stream_path` (``OUT.jsonl`` for ``OUT.json``) as soon as it is known (flushed and
+    fsync'ed), so an interrupted run or a killed worker loses only the tasks in flight.
+
+Failures
+    A task function that raises gives ``status: error`` with ``"TypeName: message"``; the
+    other tasks still run. A failure of the executor itself (the task produced no result)
+    gives ``status: error`` and ``executor_error: true``. A local worker process that dies
+    (killed, segfault, out of memory) breaks the whole process pool
+    (``BrokenProcessPool``): the tasks that were in flight are **resubmitted once** on a
+    fresh pool, each running *alone* so that a task that kills its worker again is the only
+    one blamed; a task whose worker dies twice is recorded as an executor error. Dask
+    reschedules tasks of a lost worker itself; its ``KilledWorker`` (after
+    ``distributed.scheduler.allowed-failures`` losses) is recorded as an executor error.
+
+Resume
+    With ``resume=True`` the stream is read back (a truncated last line is skipped) and only
+    the tasks without a result are run; executor errors count as missing, task errors do
+    not (delete their lines to rerun them). New results are appended; lines already
+    written are never rewritten. Resuming a stream of another method raises ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import math
+import multiprocessing
+import os
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    CancelledError,
+    Executor,
+    Future,
+    ProcessPoolExecutor,
+    wait,
+)
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import task_geometry
+from .runner import RunConfig, run_task
+from .tasks import Task, TaskSuite
+
+__all__ = ["run_suite", "stream_path", "read_stream", "TaskFn", "ResultCallback"]
+
+log = logging.getLogger(__name__)
+
+#: ``task_fn(suite, task, config) -> result dict``; picklable (a module-level function).
+TaskFn = Callable[[TaskSuite, Task, RunConfig], dict]
+#: ``on_result(n_done, n_total, result)``, called in the calling process for each new result.
+ResultCallback = Callable[[int, int, dict], None]
+
+
+def stream_path(out: str | os.PathLike) -> Path:
+    """The JSON Lines stream beside the final JSON: ``x.json`` -> ``x.jsonl``, else ``x.jsonl``
+    appended (``x`` -> ``x.jsonl``)."""
+    out = Path(out)
+    return out.with_suffix(".jsonl") if out.suffix == ".json" else Path(f"{out}.jsonl")
+
+
+def read_stream(path: str | os.PathLike) -> dict[str, dict]:
+    """Results of a JSON Lines stream by task name (the last line of a name wins).
+
+    Missing file: ``{}``. Lines that do not parse (a line cut by a kill) or are not result
+    objects are skipped with a warning.
+    """
+    path = Path(path)
+    if not path.exists():
+        return {}
+    found: dict[str, dict] = {}
+    for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:
+            log.warning("%s:%d: skipping a line that does not parse (cut by a kill?)", path, k)
+            continue
+        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
+            log.warning("%s:%d: skipping a line that is not a result entry", path, k)
+            continue
+        found[entry["name"]] = entry
+    return found
+
+
+def _jsonable(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON-serialisable: {type(x).__name__}")
+
+
+def _error_result(suite: TaskSuite, task: Task, config: RunConfig, message: str,
+                  executor_error: bool) -> dict:
+    r = {"name": task.name, "method": config.method, "status": "error", "message": message,
+         "converged": False, "wall_time_s": math.nan}
+    if executor_error:
+        r["executor_error"] = True
+    r.update(task_geometry(task.X_OC_initial, task.X_OC_desired, suite.points_O))
+    return r
+
+
+def _call(task_fn: TaskFn, suite: TaskSuite, task: Task, config: RunConfig) -> dict:
+    """Run one task in a worker; an exception of ``task_fn`` becomes an error result, so any
+    exception that leaves a future is the executor's."""
+    try:
+        result = dict(task_fn(suite, task, config))
+    except Exception as err:  # noqa: BLE001 - recorded; the other tasks still run
+        log.warning("task %s raised: %s: %s", task.name, type(err).__name__, err)
+        return _error_result(suite, task, config, f"{type(err).__name__}: {err}", False)
+    result.setdefault("name", task.name)
+    return result
+
+
+class _InlineExecutor(Executor):
+    """Runs each call in ``submit`` itself (``workers=0``): one code path for every mode."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        f: Future = Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except Exception as err:  # noqa: BLE001 - delivered through the future
+            f.set_exception(err)
+        return f
+
+
+def _process_pool(workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+@contextlib.contextmanager
+def _dask_executor(address: str) -> Iterator[tuple[Executor, int]]:
+    try:
+        from distributed import Client
+    except ImportError as err:
+        raise ImportError(
+            "--scheduler needs dask.distributed: pip install 'vsdrake[dask]'"
+        ) from err
+    client = Client(address)
+    try:
+        slots = max(1, sum(client.nthreads().values()))
+        log.info("Dask scheduler %s: %d worker thread(s)", address, slots)
+        yield client.get_executor(pure=False), slots
+    finally:
+        client.close()
+
+
+class _Sink:
+    """The results known so far: appends each new one to the stream (one flushed line)."""
+
+    def __init__(self, stream: Path, known: dict[str, dict], total: int, append: bool,
+                 on_result: ResultCallback | None):
+        self.stream, self.known, self.total, self.on_result = stream, known, total, on_result
+        self.append, self.file = append, None
+
+    def __enter__(self) -> _Sink:
+        self.stream.parent.mkdir(parents=True, exist_ok=True)
+        self.file = self.stream.open("a" if self.append else "w", encoding="utf-8")
+        if self.append and self.stream.stat().st_size:
+            with self.stream.open("rb") as f:
+                f.seek(-1, os.SEEK_END)
+                if f.read(1) != b"\n":  # a line cut by a kill: start a new one
+                    self.file.write("\n")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.file.close()
+
+    def add(self, result: dict) -> None:
+        line = json.dumps(result, default=_jsonable, allow_nan=True)
+        self.file.write(line + "\n")
+        self.file.flush()
+        os.fsync(self.file.fileno())
+        self.known[result["name"]] = json.loads(line)  # exactly what a resume reads back
+        log.info("%s: %s", result["name"], result.get("status"))
+        if self.on_result is not None:
+            self.on_result(len(self.known), self.total, self.known[result["name"]])
+
+
+def _schedule(suite: TaskSuite, todo: list[int], config: RunConfig, task_fn: TaskFn,
+              sink: _Sink, new_executor: Callable[[], Executor] | None, executor: Executor,
+              slots: int) -> None:
+    """Run tasks ``todo`` (indices) on ``executor``, at most ``slots`` in flight, recording
+    every outcome in ``sink``; replaces a broken process pool (if ``new_executor``)."""
+    pending, in_flight = deque(todo), {}
+    deaths: dict[int, int] = {}  # task index -> worker deaths while it was in flight
+    tasks = suite.tasks
+
+    def submit(i: int) -> None:
+        one = replace(suite, tasks=(tasks[i],))
+        in_flight[executor.submit(_call, task_fn, one, tasks[i], config)] = i
+
+    def harvest(futures) -> list[int]:
+        broken = []
+        for f in sorted(futures, key=in_flight.__getitem__):
+            i = in_flight.pop(f)
+            err = CancelledError("the future was cancelled") if f.cancelled() else f.exception()
+            if err is None:
+                sink.add(f.result())
+            elif isinstance(err, BrokenProcessPool):
+                broken.append(i)
+            elif isinstance(err, Exception):
+                msg = f"executor failed: {type(err).__name__}: {err}"
+                log.warning("task %s: %s", tasks[i].name, msg)
+                sink.add(_error_result(suite, tasks[i], config, msg, True))
+            else:  # KeyboardInterrupt or SystemExit inside a worker
+                raise err
+        return broken
+
+    try:
+        while pending or in_flight:
+            alone = any(deaths.get(i) for i in in_flight.values())
+            submit_failed = False
+            while pending and len(in_flight) < slots and not alone:
+                if deaths.get(pending[0]) and in_flight:
+                    break  # a task whose worker died runs alone
+                i = pending.popleft()
+                alone = bool(deaths.get(i))
+                try:
+                    submit(i)
+                except BrokenProcessPool:
+                    pending.appendleft(i)
+                    submit_failed = True
+                    break
+            done = wait(in_flight, return_when=FIRST_COMPLETED)[0] if in_flight else set()
+            broken = harvest(done)
+            if not broken and not submit_failed:
+                continue
+            broken += harvest(wait(in_flight)[0])  # all of them fail once the pool breaks
+            for i in sorted(broken, reverse=True):
+                deaths[i] = deaths.get(i, 0) + 1
+                if deaths[i] >= 2 or new_executor is None:
+                    msg = ("executor failed: a worker process died while this task was "
+                           f"running ({deaths[i]} time(s); BrokenProcessPool): killed, "
+                           "crashed or out of memory")
+                    log.warning("task %s: %s", tasks[i].name, msg)
+                    sink.add(_error_result(suite, tasks[i], config, msg, True))
+                else:
+                    pending.appendleft(i)
+            if new_executor is None:
+                for i in pending:
+                    msg = "executor failed: the process pool broke (BrokenProcessPool)"
+                    sink.add(_error_result(suite, tasks[i], config, msg, True))
+                return
+            log.warning("a worker process died; resubmitting %d task(s) on a fresh pool",
+                        len(broken))
+            executor.shutdown(wait=False, cancel_futures=True)
+            executor = new_executor()
+    finally:
+        if new_executor is not None:
+            executor.shutdown(wait=not in_flight, cancel_futures=True)
+
+
+def run_suite(suite: TaskSuite, config: RunConfig, out: str | os.PathLike, *, workers: int = 1,
+              scheduler: str | None = None, resume: bool = False,
+              executor: Executor | None = None, max_in_flight: int | None = None,
+              task_fn: TaskFn = run_task, on_result: ResultCallback | None = None) -> list[dict]:
+    """Run every task of ``suite``; write ``OUT.jsonl`` as results come and ``OUT`` at the end.
+
+    Parameters
+    ----------
+    suite : the tasks.
+    config : run settings shared by all tasks (``config.method`` is checked on resume).
+    out : final JSON file ``{"results": [...]}`` (task order); the stream is
+        :func:`stream_path` ``(out)``.
+    workers : local worker processes (``0``: run in the calling process); ignored when
+        ``scheduler`` or ``executor`` is given.
+    scheduler : Dask scheduler address (``"tcp://host:8786"``), or None.
+    resume : keep the results already in the stream; run only the missing tasks.
+    executor : a ``concurrent.futures.Executor`` to use instead (not shut down here; a
+        broken one is not replaced).
+    max_in_flight : tasks submitted at once (default: the executor's worker slots).
+    task_fn : picklable ``task_fn(suite, task, config) -> dict`` (default :func:`run_task`).
+    on_result : called as ``on_result(n_done, n_total, result)`` for each new result.
+
+    Returns
+    -------
+    list of dict
+        One result per task, in task order, equal to the final JSON's ``results``.
+
+    Raises
+    ------
+    ValueError
+        ``workers < 0``, or ``resume`` on a stream holding another method's results.
+    """
+    if workers < 0:
+        raise ValueError(f"workers must be >= 0, got {workers}")
+    if max_in_flight is not None and max_in_flight < 1:
+        raise ValueError(f"max_in_flight must be >= 1, got {max_in_flight}")
+    out = Path(out)
+    stream = stream_path(out)
+    names = set(suite.names)
+    known: dict[str, dict] = {}
+    if resume:
+        for name, entry in read_stream(stream).items():
+            if entry.get("method", config.method) != config.method:
+                raise ValueError(f"{stream}: holds {entry.get('method')!r} results (task "
+                                 f"{name!r}), not {config.method!r}; use another --out")
+            if name not in names:
+                log.warning("%s: ignoring result of task %r, not in the suite", stream, name)
+            elif not entry.get("executor_error"):
+                known[name] = entry
+    todo = [i for i, t in enumerate(suite.tasks) if t.name not in known]
+    log.info("%d task(s) to run, %d already done", len(todo), len(suite) - len(todo))
+    with _Sink(stream, known, len(suite), resume, on_result) as sink:
+        if todo:
+            with contextlib.ExitStack() as stack:
+                new = None
+                if executor is not None:
+                    ex = executor
+                    slots = getattr(executor, "_max_workers", None) or os.cpu_count() or 1
+                elif scheduler is not None:
+                    ex, slots = stack.enter_context(_dask_executor(scheduler))
+                elif workers == 0:
+                    ex, slots = _InlineExecutor(), 1
+                else:
+                    new = lambda: _process_pool(workers)  # noqa: E731
+                    ex, slots = new(), workers
+                _schedule(suite, todo, config, task_fn, sink, new, ex, max_in_flight or slots)
+        known = sink.known
+    results = [known[name] for name in suite.names]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(json.dumps({"results": results}, indent=1, allow_nan=True), encoding="utf-8")
+    tmp.replace(out)
+    return results

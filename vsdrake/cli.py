@@ -1,0 +1,295 @@
+"""The ``vsdrake`` command: ``plan``, ``run``, ``tasks``, ``report`` (see ``vsdrake --help``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from .math.servo import DEPTH_MODES, ControllerConfig
+from .runner import METHODS, PLANTS, RunConfig, plan_task
+from .simulation import RunOptions
+from .tasks import TaskFileError, load_tasks
+
+log = logging.getLogger("vsdrake")
+
+
+def _write_json(path: str | Path, obj) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, allow_nan=True))
+    tmp.replace(path)
+    return path
+
+
+def add_controller_arguments(p: argparse.ArgumentParser) -> None:
+    """Options shared by ``plan``, ``run`` and ``bench``."""
+    d = ControllerConfig()
+    g = p.add_argument_group("controller and plan")
+    g.add_argument("--rate", type=float, default=1.0 / d.period_s, help="camera/control rate [Hz]")
+    g.add_argument("--gain", type=float, default=d.gain, help="feedback gain k [1/s]")
+    g.add_argument("--no-feedforward", action="store_true", help="disable the x_d_dot feedforward")
+    g.add_argument("--max-linear-speed", type=float, default=d.max_linear_speed_mps, help="[m/s]")
+    g.add_argument("--max-angular-speed", type=float, default=d.max_angular_speed_radps,
+                   help="[rad/s]")
+    g.add_argument("--depth-mode", choices=DEPTH_MODES, default=d.depth_mode,
+                   help="plane (L2, default), point (L1), true (oracle), constant")
+    g.add_argument("--distance-guess", type=float, default=d.distance_guess_m,
+                   help="prior guess of the distance d_i from the initial camera to the target "
+                        "plane [m]")
+    g.add_argument("--duration", type=float, default=None,
+                   help="fix the plan duration [s] (default: from the velocity bounds)")
+    g.add_argument("--policy", choices=("margin", "paper"), default="margin",
+                   help="plan candidate choice")
+    g.add_argument("--noise", type=float, default=0.0, help="image noise std (image units)")
+    g.add_argument("--seed", type=int, default=0, help="noise seed")
+    g.add_argument("--focal-error", type=float, default=0.0,
+                   help="relative error of the focal length the controller believes")
+
+
+def config_from_args(args, method: str = "planned") -> RunConfig:
+    """Build (and validate) a :class:`RunConfig` from parsed arguments."""
+    if not args.rate > 0.0:
+        raise ValueError(f"--rate must be > 0, got {args.rate}")
+    ctrl = ControllerConfig(
+        period_s=1.0 / args.rate,
+        gain=args.gain,
+        feedforward=not args.no_feedforward,
+        max_linear_speed_mps=args.max_linear_speed,
+        max_angular_speed_radps=args.max_angular_speed,
+        depth_mode=args.depth_mode,
+        distance_guess_m=args.distance_guess,
+    )
+    opts = RunOptions()
+    if hasattr(args, "settle_time"):
+        opts = RunOptions(settle_time_s=args.settle_time,
+                          on_leave_image=args.on_leave_image,
+                          max_time_s=args.max_time)
+    return RunConfig(
+        method=method,
+        controller=ctrl,
+        options=opts,
+        plant=getattr(args, "plant", "free"),
+        noise_std=args.noise,
+        seed=args.seed,
+        focal_error=args.focal_error,
+        duration_s=args.duration,
+        policy=args.policy,
+        save_logs=getattr(args, "save_logs", None),
+        plots=getattr(args, "plots", None),
+    )
+
+
+def cmd_plan(args) -> int:
+    suite = load_tasks(args.tasks)
+    config = config_from_args(args)
+    if args.samples < 2:
+        raise ValueError(f"--samples must be >= 2, got {args.samples}")
+    plans = []
+    for task in suite.tasks:
+        try:
+            plans.append(plan_task(suite, task, config, args.samples))
+        except ValueError as err:
+            log.error("task %s: %s", task.name, err)
+            plans.append({"name": task.name, "error": str(err), "warnings": [str(err)]})
+    _write_json(args.out, {"plans": plans})
+    print(f"wrote {len(plans)} plan(s) to {args.out}")
+    for p in plans:
+        line = p.get("variant", "error")
+        print(f"  {p['name']}: {line} {p.get('duration_s', float('nan')):.2f} s"
+              + (f"  warnings: {p['warnings']}" if p["warnings"] else ""))
+    if args.figures:
+        from .plotting import save_plan_figures
+
+        for path in save_plan_figures(suite, plans, args.figures):
+            print(f"  figure {path}")
+    return 0 if all("error" not in p for p in plans) else 1
+
+
+def cmd_run(args) -> int:
+    from .batch import run_suite, stream_path
+
+    suite = load_tasks(args.tasks)
+    config = config_from_args(args, args.method)
+
+    def progress(done: int, total: int, r: dict) -> None:
+        print(f"[{done}/{total}] {r['name']}: {r['status']}", flush=True)
+
+    try:
+        results = run_suite(suite, config, args.out, workers=args.workers,
+                            scheduler=args.scheduler, resume=args.resume,
+                            on_result=None if args.quiet else progress)
+    except ImportError as err:
+        print(f"vsdrake run: error: {err}", file=sys.stderr)
+        return 2
+    n_conv = sum(r["status"] == "converged" for r in results)
+    print(f"wrote {len(results)} result(s) to {args.out} (stream {stream_path(args.out)}): "
+          f"{n_conv} converged")
+    for r in results:
+        print(f"  {r['name']}: {r['status']}"
+              + (f" ({r['final_position_error_m']:.2e} m, {r['final_rotation_error_deg']:.2e} deg)"
+                 if "final_position_error_m" in r else f" {r.get('message', '')}"))
+    return 0
+
+
+def cmd_tasks(args) -> int:
+    from .suites import builtin_suite, random_suite
+    from .tasks import save_tasks
+
+    if args.kind == "random":
+        suite = random_suite(args.n, args.seed, distance_m=(args.distance_min, args.distance_max),
+                             cone_deg=args.cone_deg, roll_deg=args.roll_deg,
+                             tilt_deg=args.tilt_deg, margin_fraction=args.margin,
+                             max_tries=args.max_tries)
+    else:
+        suite = builtin_suite(args.name)
+    path = save_tasks(suite, args.out)
+    print(f"wrote {len(suite)} task(s) to {path}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .report import write_report
+
+    def edges(text: str, what: str) -> list[float]:
+        try:
+            return [float(x) for x in text.split(",")]
+        except ValueError:
+            raise ValueError(f"{what}: expected comma-separated numbers, got {text!r}") from None
+
+    paths = write_report(args.results, args.out, task_files=args.tasks or (),
+                         rotation_bins=edges(args.rotation_bins, "--rotation-bins"),
+                         distance_bins=edges(args.distance_bins, "--distance-bins"))
+    print(paths["markdown"].read_text(encoding="utf-8"))
+    for kind, path in paths.items():
+        print(f"  {kind}: {path}")
+    return 0
+
+
+def add_plan_parser(sub) -> None:
+    """``vsdrake plan``."""
+    p = sub.add_parser("plan", help="plan reference image trajectories for a task file")
+    p.add_argument("--tasks", required=True, help="task file (JSON or YAML)")
+    p.add_argument("--out", required=True, help="plans JSON file to write")
+    p.add_argument("--samples", type=int, default=200, help="samples per plan")
+    p.add_argument("--figures", default=None, help="directory for image/3D path figures")
+    add_controller_arguments(p)
+    p.set_defaults(func=cmd_plan)
+
+
+def add_run_parser(sub) -> None:
+    """``vsdrake run``."""
+    r = sub.add_parser("run", help="simulate the closed loop on every task of a task file",
+                       description="Simulate every task; results stream to OUT.jsonl as they "
+                       "finish, then OUT is written in task order. A worker process that dies "
+                       "gets its in-flight tasks resubmitted once on a fresh pool.")
+    r.add_argument("--tasks", required=True, help="task file (JSON or YAML)")
+    r.add_argument("--method", choices=METHODS, default="planned")
+    r.add_argument("--out", required=True, help="results JSON file to write")
+    r.add_argument("--plant", choices=PLANTS, default="free", help="camera plant")
+    r.add_argument("--settle-time", type=float, default=RunOptions().settle_time_s,
+                   help="simulated time after the plan [s]")
+    r.add_argument("--max-time", type=float, default=None, help="hard limit of simulated time")
+    r.add_argument("--on-leave-image", choices=("stop", "continue"), default="stop",
+                   help="stop (target lost) or continue when a point leaves the image")
+    r.add_argument("--save-logs", default=None, help="directory for .npz records")
+    r.add_argument("--plots", default=None, help="directory for figures")
+    r.add_argument("--workers", type=int, default=1,
+                   help="local worker processes (0: run in this process)")
+    r.add_argument("--scheduler", default=None,
+                   help="Dask scheduler address, e.g. tcp://host:8786 (needs vsdrake[dask]); "
+                        "--workers is then ignored")
+    r.add_argument("--resume", action="store_true",
+                   help="keep the results in OUT.jsonl and run only the missing tasks")
+    r.add_argument("-q", "--quiet", action="store_true", help="no line per finished task")
+    add_controller_arguments(r)
+    r.set_defaults(func=cmd_run)
+
+
+def add_tasks_parser(sub) -> None:
+    """``vsdrake tasks random|builtin``."""
+    from .suites import BUILTIN_SUITES
+
+    t = sub.add_parser("tasks", help="write a task file: random or built-in suite")
+    kinds = t.add_subparsers(dest="kind", required=True)
+    rnd = kinds.add_parser(
+        "random", help="seeded random positioning tasks",
+        description="N random tasks; initial and desired views drawn independently: distance "
+        "to the target centroid ~ U(min, max), viewing direction uniform on the cap of "
+        "--cone-deg about the target normal, roll about the optical axis ~ U(-r, r), tilt of "
+        "the optical axis off the centroid ~ U(0, --tilt-deg). Views with a point behind the "
+        "camera or within --margin of the image border are redrawn. Same arguments, same "
+        "file (see vsdrake.suites.random_suite).")
+    rnd.add_argument("--n", type=int, required=True, help="number of tasks")
+    rnd.add_argument("--seed", type=int, default=0, help="random seed")
+    rnd.add_argument("--out", required=True, help="task file to write (.json, .yaml)")
+    rnd.add_argument("--distance-min", type=float, default=0.5, help="[m] (default 0.5)")
+    rnd.add_argument("--distance-max", type=float, default=3.0, help="[m] (default 3.0)")
+    rnd.add_argument("--cone-deg", type=float, default=60.0,
+                     help="half-angle of the viewing cone about the target normal [deg]")
+    rnd.add_argument("--roll-deg", type=float, default=180.0,
+                     help="roll about the optical axis up to +-this [deg] (<= 180)")
+    rnd.add_argument("--tilt-deg", type=float, default=10.0,
+                     help="largest angle of the target centroid off the optical axis [deg]")
+    rnd.add_argument("--margin", type=float, default=0.02,
+                     help="reject views with a point within this fraction of the image size "
+                          "of the border")
+    rnd.add_argument("--max-tries", type=int, default=1000, help="draws per view before failing")
+    rnd.set_defaults(func=cmd_tasks)
+    blt = kinds.add_parser("builtin", help="a shipped suite: " + ", ".join(BUILTIN_SUITES))
+    blt.add_argument("name", choices=BUILTIN_SUITES)
+    blt.add_argument("--out", required=True, help="task file to write (.json, .yaml)")
+    blt.set_defaults(func=cmd_tasks)
+
+
+def add_report_parser(sub) -> None:
+    """``vsdrake report``."""
+    from .report import DISTANCE_RATIO_BINS, ROTATION_BINS_DEG
+
+    def csv(edges) -> str:
+        return ",".join(f"{e:g}" for e in edges)
+
+    p = sub.add_parser("report", help="success rates per method and difficulty; table, plots",
+                       description="Summarise results files (.json or .jsonl streams) of any "
+                       "methods: report.md, summary.json and success plots in --out.")
+    p.add_argument("results", nargs="+", help="results files of vsdrake run")
+    p.add_argument("--out", required=True, help="directory to write the report into")
+    p.add_argument("--tasks", nargs="*", default=None,
+                   help="task file(s) giving the geometry of results that lack it")
+    p.add_argument("--rotation-bins", default=csv(ROTATION_BINS_DEG),
+                   help="bin edges of the rotation angle [deg] (default %(default)s)")
+    p.add_argument("--distance-bins", default=csv(DISTANCE_RATIO_BINS),
+                   help="bin edges of the distance ratio (default %(default)s)")
+    p.set_defaults(func=cmd_report)
+
+
+#: Adds one subcommand each; extend with another ``add_*_parser(sub)``.
+SUBCOMMANDS = [add_plan_parser, add_run_parser, add_tasks_parser, add_report_parser]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vsdrake", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in SUBCOMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except (TaskFileError, ValueError, FileNotFoundError) as err:
+        print(f"vsdrake {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

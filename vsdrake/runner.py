@@ -1,0 +1,189 @@
+"""Run one task end to end (scenario -> diagram -> simulation -> metrics), never raising.
+
+:func:`run_task` is what ``vsdrake run`` executes for each task; it is a plain picklable
+function of picklable arguments, so any ``concurrent.futures.Executor`` can run it.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .math.servo import ControllerConfig
+from .simulation import RunOptions
+from .tasks import Task, TaskSuite
+
+__all__ = ["RunConfig", "run_task", "plan_task", "METHODS", "PLANTS"]
+
+log = logging.getLogger(__name__)
+METHODS = ("planned", "classical")
+PLANTS = ("free", "arm")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that defines a run besides the task.
+
+    Attributes
+    ----------
+    method : ``"planned"`` or ``"classical"``.
+    controller : controller settings (rate, gains, bounds, depth mode, ``d^_i`` guess).
+    options : simulation options (settling time, field-of-view policy, integrator).
+    plant : ``"free"`` (free-flying camera) or ``"arm"`` (camera on a 6-joint arm).
+    noise_std : image noise std (image units); seed : its seed.
+    focal_error : relative error of the believed focal lengths (calibration error).
+    duration_s : fixes the plan duration (None: from the velocity bounds).
+    policy : plan candidate choice (``"margin"`` or ``"paper"``).
+    save_logs : directory for the ``.npz`` records (None: not saved).
+    plots : directory for figures (None: none).
+    """
+
+    method: str = "planned"
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    options: RunOptions = field(default_factory=RunOptions)
+    plant: str = "free"
+    noise_std: float = 0.0
+    seed: int = 0
+    focal_error: float = 0.0
+    duration_s: float | None = None
+    policy: str = "margin"
+    save_logs: str | None = None
+    plots: str | None = None
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.plant not in PLANTS:
+            raise ValueError(f"plant must be one of {PLANTS}, got {self.plant!r}")
+        if self.noise_std < 0.0 or not np.isfinite(self.noise_std):
+            raise ValueError(f"noise_std must be >= 0, got {self.noise_std}")
+        if not -0.5 < self.focal_error < 0.5:
+            raise ValueError(f"focal_error must be in (-0.5, 0.5), got {self.focal_error}")
+
+
+def _believed_K(K: np.ndarray, focal_error: float) -> np.ndarray | None:
+    if focal_error == 0.0:
+        return None
+    K = np.array(K, dtype=float)
+    K[0, 0] *= 1.0 + focal_error
+    K[1, 1] *= 1.0 + focal_error
+    return K
+
+
+def build_loop(suite: TaskSuite, task: Task, config: RunConfig):
+    """Scenario and closed loop of one task (raises on bad input)."""
+    from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
+
+    from .scenario import scenario_from_task
+
+    factory = None
+    X_WO = None
+    if config.plant == "arm":
+        from diagrams.arm_plant import arm_task_setup
+
+        factory, X_WO = arm_task_setup(task)
+    sc = scenario_from_task(suite, task, X_WO=X_WO,
+                            K_believed=_believed_K(suite.camera_for(task).K, config.focal_error),
+                            noise_std=config.noise_std, seed=config.seed)
+    kw = {} if factory is None else {"camera_plant_factory": factory}
+    if config.method == "planned":
+        return build_planned_ibvs(sc, config.controller, duration_s=config.duration_s,
+                                  policy=config.policy, **kw)
+    return build_classical_ibvs(sc, config.controller, **kw)
+
+
+def _error_result(task: Task, config: RunConfig, err: Exception, wall: float) -> dict:
+    return {"name": task.name, "method": config.method, "status": "error",
+            "message": f"{type(err).__name__}: {err}", "converged": False,
+            "wall_time_s": wall}
+
+
+def run_task(suite: TaskSuite, task: Task | str, config: RunConfig) -> dict:
+    """Simulate one task and return its result entry (``status: error`` on any failure).
+
+    Besides the metrics of :func:`~vsdrake.analysis.compute_metrics`, every entry (errors
+    too) has the task's difficulty ``task_rotation_deg`` and ``task_distance_ratio``
+    (:func:`~vsdrake.analysis.task_geometry`), computed from the task's true poses.
+    """
+    from .analysis import task_geometry
+
+    task = suite.task(task) if isinstance(task, str) else task
+    result = _run_task(suite, task, config)
+    result.update(task_geometry(task.X_OC_initial, task.X_OC_desired, suite.points_O))
+    return result
+
+
+def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
+    from .analysis import compute_metrics, save_record
+    from .simulation import simulate
+
+    wall0 = time.perf_counter()
+    try:
+        loop = build_loop(suite, task, config)
+        record = simulate(loop, config.options)
+        result = compute_metrics(record)
+        result["wall_time_s"] = time.perf_counter() - wall0
+        if config.save_logs:
+            path = Path(config.save_logs) / f"{task.name}_{config.method}.npz"
+            result["log_file"] = str(save_record(record, path))
+        if config.plots:
+            from .plotting import save_run_figures
+
+            result["plot_files"] = [str(p) for p in save_run_figures(record, config.plots)]
+        extra = getattr(loop, "extra_metrics", None)
+        if callable(extra):
+            result.update(extra(record))
+        return result
+    except Exception as err:  # noqa: BLE001 - recorded, the other tasks still run
+        log.warning("task %s failed: %s", task.name, err)
+        return _error_result(task, config, err, time.perf_counter() - wall0)
+
+
+def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 200) -> dict:
+    """Plan one task from its synthesised images; the ``plans`` entry of ``vsdrake plan``."""
+    from diagrams.servo_loops import plan_limits_for
+
+    from .math.plan_images import plan_from_images
+    from .scenario import scenario_from_task
+
+    sc = scenario_from_task(suite, task, noise_std=config.noise_std, seed=config.seed,
+                            K_believed=_believed_K(suite.camera_for(task).K, config.focal_error))
+    meas = sc.measurements
+    plan, dec = plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
+                                 image_bounds=meas.image_bounds, policy=config.policy,
+                                 limits=plan_limits_for(config.controller, config.duration_s))
+    ref = plan.sample(np.linspace(0.0, plan.duration_s, samples))
+    return {
+        "name": task.name,
+        "variant": plan.variant,
+        "reason": plan.reason,
+        "duration_s": plan.duration_s,
+        "warnings": list(plan.warnings),
+        "homography_case": dec.case,
+        "t": ref.t.tolist(),
+        "features_desired": ref.features_desired.tolist(),
+        "features_desired_dot": ref.features_desired_dot.tolist(),
+        "R_d": ref.R_d.tolist(),
+        "p_d_scaled": ref.p_d_scaled.tolist(),
+        "depth_ratio": ref.depth_ratio.tolist(),
+        "n_i": dec.solution.n.tolist(),
+        "candidates": [
+            {"family": c.family, "feasible": c.feasible, "image_margin": c.image_margin,
+             "min_depth_ratio": c.min_depth_ratio,
+             "min_plane_distance_ratio": c.min_plane_distance_ratio,
+             "rejected_because": c.rejected_because}
+            for c in plan.candidates
+        ],
+    }
+
+
+def with_overrides(config: RunConfig, **kw) -> RunConfig:
+    """A copy of ``config`` with fields (or ``controller``/``options`` fields) replaced."""
+    ctrl = {k: kw.pop(k) for k in list(kw) if k in ControllerConfig.__dataclass_fields__}
+    opts = {k: kw.pop(k) for k in list(kw) if k in RunOptions.__dataclass_fields__}
+    return replace(config, controller=replace(config.controller, **ctrl),
+                   options=replace(config.options, **opts), **kw)
