@@ -30,8 +30,13 @@ from vsdrake.systems.planner import ImageTrajectoryPlanner
 
 from .camera_plants import CameraPlantFactory, make_free_flying_camera
 
-__all__ = ["ServoLoop", "build_planned_ibvs", "build_classical_ibvs", "plan_limits_for",
-           "LOGGED_SIGNALS"]
+__all__ = [
+    "ServoLoop",
+    "build_planned_ibvs",
+    "build_classical_ibvs",
+    "plan_limits_for",
+    "LOGGED_SIGNALS",
+]
 
 #: Signals logged at the camera rate (name -> (system key, output port)).
 LOGGED_SIGNALS = {
@@ -85,9 +90,15 @@ def _wire(builder, method, scenario, config, reference, model, plant_factory, ex
     plant = builder.AddNamedSystem("camera_plant", plant_factory(scenario.X_WC_initial))
     camera = builder.AddNamedSystem(
         "camera",
-        CameraProjection(scenario.K_true, scenario.points_O, scenario.X_WO, meas.image_bounds,
-                         noise_std=scenario.noise_std, seed=scenario.seed,
-                         period_s=config.period_s),
+        CameraProjection(
+            scenario.K_true,
+            scenario.points_O,
+            scenario.X_WO,
+            meas.image_bounds,
+            noise_std=scenario.noise_std,
+            seed=scenario.seed,
+            period_s=config.period_s,
+        ),
     )
     controller = builder.AddNamedSystem("controller", AdaptiveIBVSController(model, config))
     builder.Connect(plant.GetOutputPort("X_WC"), camera.GetInputPort("X_WC"))
@@ -121,18 +132,35 @@ def build_planned_ibvs(
     """
     config = config or ControllerConfig()
     meas = scenario.measurements
-    plan, dec = plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
-                                 image_bounds=meas.image_bounds,
-                                 limits=plan_limits_for(config, duration_s), policy=policy)
+    plan, dec = plan_from_images(
+        meas.K,
+        meas.p_initial,
+        meas.p_desired,
+        meas.p_auxiliary,
+        image_bounds=meas.image_bounds,
+        limits=plan_limits_for(config, duration_s),
+        policy=policy,
+    )
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     planner = builder.AddNamedSystem("planner", ImageTrajectoryPlanner(plan, config.period_s))
-    reference = {port: planner.GetOutputPort(port)
-                 for port in ("features_desired", "features_desired_dot", "plan_phase")}
-    systems, loggers = _wire(builder, "planned", scenario, config, reference, model,
-                             camera_plant_factory, {"reference": planner})
-    builder.Connect(systems["controller"].GetOutputPort("time_scale"),
-                    planner.GetInputPort("time_scale"))
+    reference = {
+        port: planner.GetOutputPort(port)
+        for port in ("features_desired", "features_desired_dot", "plan_phase")
+    }
+    systems, loggers = _wire(
+        builder,
+        "planned",
+        scenario,
+        config,
+        reference,
+        model,
+        camera_plant_factory,
+        {"reference": planner},
+    )
+    builder.Connect(
+        systems["controller"].GetOutputPort("time_scale"), planner.GetInputPort("time_scale")
+    )
     diagram = builder.Build()
     diagram.set_name("planned_ibvs")
     return ServoLoop(diagram, "planned", scenario, config, plan, dec, systems, loggers)
@@ -151,8 +179,9 @@ def build_classical_ibvs(
     """
     config = config or ControllerConfig()
     meas = scenario.measurements
-    _, dec = plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
-                              limits=plan_limits_for(config))
+    _, dec = plan_from_images(
+        meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary, limits=plan_limits_for(config)
+    )
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     n2 = meas.p_desired.size
@@ -165,8 +194,9 @@ def build_classical_ibvs(
     for port, system in sources.items():
         builder.AddNamedSystem(f"reference_{port}", system)
         reference[port] = system.get_output_port()
-    systems, loggers = _wire(builder, "classical", scenario, config, reference, model,
-                             camera_plant_factory, {})
+    systems, loggers = _wire(
+        builder, "classical", scenario, config, reference, model, camera_plant_factory, {}
+    )
     diagram = builder.Build()
     diagram.set_name("classical_ibvs")
     return ServoLoop(diagram, "classical", scenario, config, None, dec, systems, loggers)

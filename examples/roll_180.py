@@ -78,7 +78,7 @@ def run_both(args) -> dict:
 
 def save_figures(records: dict, out: Path) -> list[Path]:
     paths = []
-    fig = Figure(figsize=(12, 5.4), layout="constrained")
+    fig = Figure(figsize=(12, 5.8), layout="constrained")
     for ax, m in zip(fig.subplots(1, 2), METHODS, strict=True):
         plot_image_trajectories(ax, records[m], title=f"{m} IBVS")
     fig.suptitle("roll 180 deg about the optical axis: image trajectories")

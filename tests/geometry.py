@@ -18,8 +18,13 @@ def random_target(rng: np.random.Generator, size: float = 0.4) -> np.ndarray:
     return np.column_stack([xy, np.zeros(4)])
 
 
-def look_at(rng: np.random.Generator, distance: float, cone_deg: float = 50.0,
-            roll_max_deg: float = 180.0, tilt_deg: float = 8.0) -> np.ndarray:
+def look_at(
+    rng: np.random.Generator,
+    distance: float,
+    cone_deg: float = 50.0,
+    roll_max_deg: float = 180.0,
+    tilt_deg: float = 8.0,
+) -> np.ndarray:
     """A camera pose X_OC on the z < 0 side of the plane, looking roughly at the origin.
 
     The object z axis points into the object, so a camera facing it has its optical axis
@@ -36,8 +41,9 @@ def look_at(rng: np.random.Generator, distance: float, cone_deg: float = 50.0,
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     R = np.column_stack([x, y, z])
-    R = R @ rotation_from_axis_angle(np.array([0.0, 0.0, 1.0]),
-                                     np.deg2rad(rng.uniform(-roll_max_deg, roll_max_deg)))
+    R = R @ rotation_from_axis_angle(
+        np.array([0.0, 0.0, 1.0]), np.deg2rad(rng.uniform(-roll_max_deg, roll_max_deg))
+    )
     tilt_axis = rng.normal(size=3)
     tilt_axis /= np.linalg.norm(tilt_axis)
     R = rotation_from_axis_angle(tilt_axis, np.deg2rad(rng.uniform(0, tilt_deg))) @ R

@@ -15,16 +15,35 @@ import numpy as np
 from .math.projection import points_in_camera, project
 from .math.se3 import invert_pose, pose_matrix_from_vector, rotation_angle_between
 
-__all__ = ["SimulationRecord", "compute_metrics", "save_record", "load_record",
-           "plane_distance", "reference_path_O",
-           "time_to_converge", "task_geometry",
-           "CONVERGED_POSITION_M", "CONVERGED_ROTATION_DEG", "STATUSES"]
+__all__ = [
+    "SimulationRecord",
+    "compute_metrics",
+    "save_record",
+    "load_record",
+    "plane_distance",
+    "reference_path_O",
+    "time_to_converge",
+    "task_geometry",
+    "CONVERGED_POSITION_M",
+    "CONVERGED_ROTATION_DEG",
+    "STATUSES",
+]
 
 CONVERGED_POSITION_M = 1e-3
 CONVERGED_ROTATION_DEG = 0.1
 STATUSES = ("converged", "not_converged", "target_lost", "error")
-SIGNALS = ("features", "depth", "visible", "features_desired", "features_desired_dot",
-           "plan_phase", "V_WC_C", "time_scale", "depth_estimate", "X_WC_vector")
+SIGNALS = (
+    "features",
+    "depth",
+    "visible",
+    "features_desired",
+    "features_desired_dot",
+    "plan_phase",
+    "V_WC_C",
+    "time_scale",
+    "depth_estimate",
+    "X_WC_vector",
+)
 
 
 @dataclass(frozen=True)
@@ -121,8 +140,7 @@ def time_to_converge(record: SimulationRecord) -> float | None:
     return float(record.t[first])
 
 
-def task_geometry(X_OC_initial: np.ndarray, X_OC_desired: np.ndarray,
-                  points_O: np.ndarray) -> dict:
+def task_geometry(X_OC_initial: np.ndarray, X_OC_desired: np.ndarray, points_O: np.ndarray) -> dict:
     """Difficulty of a task: ``task_rotation_deg`` and ``task_distance_ratio``.
 
     ``task_rotation_deg`` is the angle of ``R_OCi^T R_OCd`` (initial to desired camera
@@ -133,8 +151,9 @@ def task_geometry(X_OC_initial: np.ndarray, X_OC_desired: np.ndarray,
     c = np.asarray(points_O, dtype=float).mean(axis=0)
     return {
         "task_rotation_deg": float(np.rad2deg(rotation_angle_between(X_i[:3, :3], X_d[:3, :3]))),
-        "task_distance_ratio": float(np.linalg.norm(X_d[:3, 3] - c)
-                                     / np.linalg.norm(X_i[:3, 3] - c)),
+        "task_distance_ratio": float(
+            np.linalg.norm(X_d[:3, 3] - c) / np.linalg.norm(X_i[:3, 3] - c)
+        ),
     }
 
 
@@ -154,8 +173,11 @@ def compute_metrics(record: SimulationRecord) -> dict:
     rot_err = float(np.rad2deg(rotation_angle_between(X_OC[:3, :3], X_OC_des[:3, :3])))
     p_C = points_in_camera(X_OC, P)
     if np.all(p_C[:, 2] > 0):
-        final_feat = float(np.max(np.linalg.norm(
-            project(K, p_C) - project(K, points_in_camera(X_OC_des, P)), axis=1)))
+        final_feat = float(
+            np.max(
+                np.linalg.norm(project(K, p_C) - project(K, points_in_camera(X_OC_des, P)), axis=1)
+            )
+        )
     else:
         final_feat = float("inf")
     status = info.get("status", "")
@@ -178,10 +200,12 @@ def compute_metrics(record: SimulationRecord) -> dict:
         "started_outside_image": bool(np.any(outside[0])),
         "left_image": bool(np.any(outside[1:])),
         "behind_camera": bool(np.any(~in_front)) or bool(info.get("behind_camera", False)),
-        "max_tracking_error": float(np.max(_point_errors(record.features,
-                                                         record.features_desired))),
-        "max_distance_m": float(np.max(np.linalg.norm(record.X_WC_vector[:, 4:] - centroid_W,
-                                                      axis=1))),
+        "max_tracking_error": float(
+            np.max(_point_errors(record.features, record.features_desired))
+        ),
+        "max_distance_m": float(
+            np.max(np.linalg.norm(record.X_WC_vector[:, 4:] - centroid_W, axis=1))
+        ),
         "peak_linear_speed_mps": float(np.max(np.linalg.norm(V[:, 3:], axis=1))),
         "peak_angular_speed_radps": float(np.max(np.linalg.norm(V[:, :3], axis=1))),
         "control_steps": int(info.get("control_steps", len(record.t))),
@@ -192,7 +216,9 @@ def compute_metrics(record: SimulationRecord) -> dict:
         "plan_variant": info.get("plan_variant"),
         "plan_duration_s": info.get("plan_duration_s"),
         "depth_mode": info.get("depth_mode"),
-        "final_depth_estimate_error": float(np.max(np.abs(
-            record.depth_estimate[-1] / record.depth[-1] - 1.0))) if np.all(in_front[-1])
+        "final_depth_estimate_error": float(
+            np.max(np.abs(record.depth_estimate[-1] / record.depth[-1] - 1.0))
+        )
+        if np.all(in_front[-1])
         else float("inf"),
     }

@@ -74,8 +74,10 @@ def run_numpy_loop(
         x_d, xd_dot = ref.features_desired[0].ravel(), ref.features_desired_dot[0].ravel()
     else:
         x_d, xd_dot = goal, zero
-    logs = {k: np.zeros((n_steps, d)) for k, d in
-            (("features", goal.size), ("features_desired", goal.size), ("V", 6), ("X", 7))}
+    logs = {
+        k: np.zeros((n_steps, d))
+        for k, d in (("features", goal.size), ("features_desired", goal.size), ("V", 6), ("X", 7))
+    }
     scale = 1.0 / min(model.K[0, 0], model.K[1, 1])
     status, quiet_since, k = "", None, 0
     wall0 = time.perf_counter()
@@ -111,8 +113,16 @@ def run_numpy_loop(
         x = rk3_step(x, state.V_WC_C, T)
     wall = time.perf_counter() - wall0
     m = k + 1
-    return NumpyLoopResult(np.arange(m) * T, logs["features"][:m], logs["features_desired"][:m],
-                           logs["V"][:m], logs["X"][:m], status, m, wall)
+    return NumpyLoopResult(
+        np.arange(m) * T,
+        logs["features"][:m],
+        logs["features_desired"][:m],
+        logs["V"][:m],
+        logs["X"][:m],
+        status,
+        m,
+        wall,
+    )
 
 
 def numpy_loop_for(loop, t_end: float) -> NumpyLoopResult:
@@ -120,9 +130,19 @@ def numpy_loop_for(loop, t_end: float) -> NumpyLoopResult:
     sc = loop.scenario
     P_W = sc.points_O @ sc.X_WO[:3, :3].T + sc.X_WO[:3, 3]
     model = loop.systems["controller"]._model  # the very same model object
-    return run_numpy_loop(sc.K_true, P_W, sc.X_WC_initial, sc.image_bounds, model, loop.config,
-                          loop.plan, sc.measurements.p_desired, t_end,
-                          noise_std=sc.noise_std, seed=sc.seed)
+    return run_numpy_loop(
+        sc.K_true,
+        P_W,
+        sc.X_WC_initial,
+        sc.image_bounds,
+        model,
+        loop.config,
+        loop.plan,
+        sc.measurements.p_desired,
+        t_end,
+        noise_std=sc.noise_std,
+        seed=sc.seed,
+    )
 
 
 _ = normalize  # re-exported helpers are imported for users composing their own loops

@@ -255,6 +255,7 @@ def _schedule(suite: TaskSuite, todo: list[int], config: RunConfig, task_fn: Tas
             if not broken and not submit_failed:
                 continue
             broken += harvest(wait(in_flight)[0])  # all of them fail once the pool breaks
+            retry = 0
             for i in sorted(broken, reverse=True):
                 deaths[i] = deaths.get(i, 0) + 1
                 if deaths[i] >= 2 or new_executor is None:
@@ -265,13 +266,14 @@ def _schedule(suite: TaskSuite, todo: list[int], config: RunConfig, task_fn: Tas
                     sink.add(_error_result(suite, tasks[i], config, msg, True))
                 else:
                     pending.appendleft(i)
+                    retry += 1
             if new_executor is None:
                 for i in pending:
                     msg = "executor failed: the process pool broke (BrokenProcessPool)"
                     sink.add(_error_result(suite, tasks[i], config, msg, True))
                 return
-            log.warning("a worker process died; resubmitting %d task(s) on a fresh pool",
-                        len(broken))
+            log.warning("a worker process died; resubmitting %d task(s) on a fresh pool, "
+                        "each alone", retry)
             executor.shutdown(wait=False, cancel_futures=True)
             executor = new_executor()
     finally:

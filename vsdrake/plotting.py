@@ -286,7 +286,7 @@ def _label_3d(ax, frame: str, title: str | None) -> None:
     ax.set_aspect("equal")
     if title:
         ax.set_title(title)
-    ax.legend(fontsize="small", loc="upper left")
+    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3)
 
 
 def _optical_axes(ax, p: np.ndarray, z: np.ndarray, length: float, colour: str) -> None:
@@ -374,7 +374,7 @@ def plot_plan_path_3d(ax, plan, target_scaled=None, title: str | None = None) ->
     ax.set_aspect("equal")
     if title:
         ax.set_title(title)
-    ax.legend(fontsize="small", loc="upper left")
+    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3)
     return lines
 
 
@@ -421,7 +421,7 @@ def save_run_figures(record: SimulationRecord, directory: str | Path) -> list[Pa
     fig.suptitle(f"{head}: errors")
     out.append(_save(fig, directory / f"{stem}_errors.png"))
 
-    fig = Figure(figsize=(12, 5.4), layout="constrained")
+    fig = Figure(figsize=(12, 5.8), layout="constrained")
     a = fig.add_subplot(1, 2, 1)
     b = fig.add_subplot(1, 2, 2, projection="3d")
     plot_image_trajectories(a, record, title="c) image trajectories")
@@ -454,7 +454,7 @@ def save_plan_figures(suite, plans, directory: str | Path) -> list[Path]:
         except (KeyError, ValueError) as err:
             log.warning("plan %s: no task geometry (%s)", name, err)
             K = bounds = target = None
-        fig = Figure(figsize=(12, 5.4), layout="constrained")
+        fig = Figure(figsize=(12, 5.8), layout="constrained")
         a = fig.add_subplot(1, 2, 1)
         b = fig.add_subplot(1, 2, 2, projection="3d")
         plot_plan_image_paths(a, plan, bounds, K=K, title="c) planned image paths")

@@ -86,20 +86,31 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig):
         from diagrams.arm_plant import arm_task_setup
 
         factory, X_WO = arm_task_setup(task)
-    sc = scenario_from_task(suite, task, X_WO=X_WO,
-                            K_believed=_believed_K(suite.camera_for(task).K, config.focal_error),
-                            noise_std=config.noise_std, seed=config.seed)
+    sc = scenario_from_task(
+        suite,
+        task,
+        X_WO=X_WO,
+        K_believed=_believed_K(suite.camera_for(task).K, config.focal_error),
+        noise_std=config.noise_std,
+        seed=config.seed,
+    )
     kw = {} if factory is None else {"camera_plant_factory": factory}
     if config.method == "planned":
-        return build_planned_ibvs(sc, config.controller, duration_s=config.duration_s,
-                                  policy=config.policy, **kw)
+        return build_planned_ibvs(
+            sc, config.controller, duration_s=config.duration_s, policy=config.policy, **kw
+        )
     return build_classical_ibvs(sc, config.controller, **kw)
 
 
 def _error_result(task: Task, config: RunConfig, err: Exception, wall: float) -> dict:
-    return {"name": task.name, "method": config.method, "status": "error",
-            "message": f"{type(err).__name__}: {err}", "converged": False,
-            "wall_time_s": wall}
+    return {
+        "name": task.name,
+        "method": config.method,
+        "status": "error",
+        "message": f"{type(err).__name__}: {err}",
+        "converged": False,
+        "wall_time_s": wall,
+    }
 
 
 def run_task(suite: TaskSuite, task: Task | str, config: RunConfig) -> dict:
@@ -150,12 +161,23 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
     from .math.plan_images import plan_from_images
     from .scenario import scenario_from_task
 
-    sc = scenario_from_task(suite, task, noise_std=config.noise_std, seed=config.seed,
-                            K_believed=_believed_K(suite.camera_for(task).K, config.focal_error))
+    sc = scenario_from_task(
+        suite,
+        task,
+        noise_std=config.noise_std,
+        seed=config.seed,
+        K_believed=_believed_K(suite.camera_for(task).K, config.focal_error),
+    )
     meas = sc.measurements
-    plan, dec = plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
-                                 image_bounds=meas.image_bounds, policy=config.policy,
-                                 limits=plan_limits_for(config.controller, config.duration_s))
+    plan, dec = plan_from_images(
+        meas.K,
+        meas.p_initial,
+        meas.p_desired,
+        meas.p_auxiliary,
+        image_bounds=meas.image_bounds,
+        policy=config.policy,
+        limits=plan_limits_for(config.controller, config.duration_s),
+    )
     ref = plan.sample(np.linspace(0.0, plan.duration_s, samples))
     return {
         "name": task.name,
@@ -172,10 +194,14 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
         "depth_ratio": ref.depth_ratio.tolist(),
         "n_i": dec.solution.n.tolist(),
         "candidates": [
-            {"family": c.family, "feasible": c.feasible, "image_margin": c.image_margin,
-             "min_depth_ratio": c.min_depth_ratio,
-             "min_plane_distance_ratio": c.min_plane_distance_ratio,
-             "rejected_because": c.rejected_because}
+            {
+                "family": c.family,
+                "feasible": c.feasible,
+                "image_margin": c.image_margin,
+                "min_depth_ratio": c.min_depth_ratio,
+                "min_plane_distance_ratio": c.min_plane_distance_ratio,
+                "rejected_because": c.rejected_because,
+            }
             for c in plan.candidates
         ],
     }
@@ -185,5 +211,9 @@ def with_overrides(config: RunConfig, **kw) -> RunConfig:
     """A copy of ``config`` with fields (or ``controller``/``options`` fields) replaced."""
     ctrl = {k: kw.pop(k) for k in list(kw) if k in ControllerConfig.__dataclass_fields__}
     opts = {k: kw.pop(k) for k in list(kw) if k in RunOptions.__dataclass_fields__}
-    return replace(config, controller=replace(config.controller, **ctrl),
-                   options=replace(config.options, **opts), **kw)
+    return replace(
+        config,
+        controller=replace(config.controller, **ctrl),
+        options=replace(config.options, **opts),
+        **kw,
+    )

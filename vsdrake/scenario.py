@@ -107,8 +107,11 @@ def scenario_from_task(
     rng = np.random.default_rng([int(seed), 7919])
     X_OC_aux = task.X_OC_initial @ pose(np.eye(3), np.asarray(task.auxiliary_offset_C, float))
     views = []
-    for label, X_OC in (("initial", task.X_OC_initial), ("desired", task.X_OC_desired),
-                        ("auxiliary", X_OC_aux)):
+    for label, X_OC in (
+        ("initial", task.X_OC_initial),
+        ("desired", task.X_OC_desired),
+        ("auxiliary", X_OC_aux),
+    ):
         try:
             views.append(_image(K_true, X_OC, suite.points_O, noise_std, rng))
         except ValueError as err:

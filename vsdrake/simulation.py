@@ -60,8 +60,9 @@ class RunOptions:
 
     def __post_init__(self):
         if self.on_leave_image not in ("stop", "continue"):
-            raise ValueError(f"on_leave_image must be 'stop' or 'continue', got "
-                             f"{self.on_leave_image!r}")
+            raise ValueError(
+                f"on_leave_image must be 'stop' or 'continue', got {self.on_leave_image!r}"
+            )
         if not self.settle_time_s >= 0.0 or not self.image_tolerance > 0.0:
             raise ValueError("settle_time_s must be >= 0 and image_tolerance > 0")
 
@@ -73,8 +74,7 @@ class _Monitor:
         s = loop.systems
         self.loop, self.options = loop, options
         self.camera, self.controller = s["camera"], s["controller"]
-        self.phase_port = (s["reference"].GetOutputPort("plan_phase") if "reference" in s
-                           else None)
+        self.phase_port = s["reference"].GetOutputPort("plan_phase") if "reference" in s else None
         K = loop.scenario.measurements.K
         self.scale = 1.0 / min(K[0, 0], K[1, 1])
         self.period = loop.config.period_s
@@ -89,14 +89,19 @@ class _Monitor:
         cam_ctx = self.camera.GetMyContextFromRoot(root_context)
         depth = self.camera.GetOutputPort("depth").Eval(cam_ctx)
         if np.any(depth <= 0.0):
-            self.status, self.reason = "target_lost", f"a point went behind the camera at t={t:.3f} s"
+            self.status, self.reason = (
+                "target_lost",
+                f"a point went behind the camera at t={t:.3f} s",
+            )
             return EventStatus.ReachedTermination(d, self.reason)
         if self.options.on_leave_image == "stop":
             visible = self.camera.GetOutputPort("visible").Eval(cam_ctx)
             if np.any(visible < 0.5):
                 self.status = "target_lost"
-                self.reason = f"point(s) {np.flatnonzero(visible < 0.5).tolist()} left the " \
-                              f"image at t={t:.3f} s"
+                self.reason = (
+                    f"point(s) {np.flatnonzero(visible < 0.5).tolist()} left the "
+                    f"image at t={t:.3f} s"
+                )
                 return EventStatus.ReachedTermination(d, self.reason)
         phase = 1.0
         if self.phase_port is not None:
@@ -135,8 +140,9 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
     options = options or RunOptions()
     sc, cfg = loop.scenario, loop.config
     duration = loop.plan.duration_s if loop.plan is not None else 0.0
-    t_end = options.max_time_s if options.max_time_s is not None else duration + \
-        options.settle_time_s
+    t_end = (
+        options.max_time_s if options.max_time_s is not None else duration + options.settle_time_s
+    )
     simulator = Simulator(loop.diagram)
     ResetIntegratorFromFlags(simulator, options.integrator, cfg.period_s)
     integrator = simulator.get_mutable_integrator()
@@ -179,8 +185,11 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
         "plan_duration_s": duration,
         "plan_warnings": list(loop.plan.warnings) if loop.plan is not None else [],
         "n_i": loop.decomposition.solution.n.tolist(),
-        "plan_path_O": (reference_path_O(loop.plan, X_OC_i, sc.points_O).tolist()
-                        if loop.plan is not None else None),
+        "plan_path_O": (
+            reference_path_O(loop.plan, X_OC_i, sc.points_O).tolist()
+            if loop.plan is not None
+            else None
+        ),
         "wall_time_s": wall,
         "control_steps": int(round(context.get_time() / cfg.period_s)) + 1,
     }

@@ -22,8 +22,9 @@ def true_distance(suite, name):
 
 
 def run(suite, name, method="planned", options=None, factory=make_free_flying_camera, **cfg):
-    sc = scenario_from_task(suite, suite.task(name), noise_std=cfg.pop("noise_std", 0.0),
-                            seed=cfg.pop("seed", 0))
+    sc = scenario_from_task(
+        suite, suite.task(name), noise_std=cfg.pop("noise_std", 0.0), seed=cfg.pop("seed", 0)
+    )
     config = ControllerConfig(**cfg)
     build = build_planned_ibvs if method == "planned" else build_classical_ibvs
     loop = build(sc, config, camera_plant_factory=factory)
@@ -55,8 +56,7 @@ def test_roll_about_the_optical_axis_converges_without_backing_away(name):
 
 def test_classical_ibvs_fails_the_180_degree_roll():
     """The problem the planner solves: classical IBVS retreats along the optical axis."""
-    loop, record, m = run(ROLL, "roll_180", method="classical",
-                          options=RunOptions(max_time_s=20.0))
+    loop, record, m = run(ROLL, "roll_180", method="classical", options=RunOptions(max_time_s=20.0))
     assert m["status"] != "converged"
     d0 = np.linalg.norm(loop.scenario.X_WC_initial[:3, 3] - loop.scenario.points_O.mean(0))
     assert m["max_distance_m"] > 1.5 * d0
@@ -88,8 +88,9 @@ def test_small_image_noise_still_converges():
     interaction matrix is ill-conditioned), and the depth estimate stays right."""
     d_goal = 4.0
     for seed in (1, 2):
-        loop, record, m = run(PAPER, "paper_sim1", noise_std=1e-6, seed=seed,
-                              options=RunOptions(settle_time_s=6.0))
+        loop, record, m = run(
+            PAPER, "paper_sim1", noise_std=1e-6, seed=seed, options=RunOptions(settle_time_s=6.0)
+        )
         assert m["status"] in ("converged", "not_converged"), m["message"]
         assert m["final_position_error_m"] < 0.01 * d_goal
         assert m["final_rotation_error_deg"] < 0.5
@@ -101,8 +102,12 @@ def test_small_image_noise_still_converges():
 
 def test_swapped_camera_plant_gives_the_same_result():
     _, r1, m1 = run(PAPER, "paper_sim1", options=RunOptions(max_time_s=8.0))
-    _, r2, m2 = run(PAPER, "paper_sim1", options=RunOptions(max_time_s=8.0),
-                    factory=make_symbolic_free_flying_camera)
+    _, r2, m2 = run(
+        PAPER,
+        "paper_sim1",
+        options=RunOptions(max_time_s=8.0),
+        factory=make_symbolic_free_flying_camera,
+    )
     np.testing.assert_allclose(r1.X_WC_vector, r2.X_WC_vector, atol=1e-10)
     np.testing.assert_allclose(r1.V_WC_C, r2.V_WC_C, atol=1e-10)
 

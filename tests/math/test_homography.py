@@ -230,6 +230,18 @@ def test_auxiliary_selection_with_image_noise():
         done += 1
 
 
+def test_auxiliary_selection_with_more_points():
+    """N = 6 points: the least-squares (SVD) DLT path."""
+    rng = np.random.default_rng(15)
+    for _ in range(N_CASES):
+        ang = (np.arange(6) + rng.uniform(-0.2, 0.2, 6)) * np.pi / 3
+        P = np.column_stack([0.25 * np.cos(ang), 0.2 * np.sin(ang), np.zeros(6)])
+        Xi, Xf = random_camera(rng, P), random_camera(rng, P)
+        R, T, n, d = ground_truth(Xi, Xf, P)
+        p = [image(K_PIXEL, X, P) for X in (Xi, Xf, sideways(rng, Xi, d))]
+        assert_solution(hg.decompose_with_auxiliary(K_PIXEL, *p).solution, R, T, n)
+
+
 # -------------------------------------------------------------------------- degenerate cases
 
 
@@ -272,6 +284,24 @@ def test_translation_along_normal(K):
         assert len(hg.decompose_homography(H)) == 2
         dec = hg.decompose_with_auxiliary(K, pi, pf, pa)
         assert dec.case == "along_normal" and dec.n_admissible == 1
+        assert_solution(dec.solution, R, T, n)
+
+
+def test_near_translation_along_normal_warns_and_selects_truth():
+    rng = np.random.default_rng(16)
+    for _ in range(N_CASES):
+        P = random_target(rng)
+        Xi = random_camera(rng, P)
+        _, _, n, d = ground_truth(Xi, Xi, P)
+        w = np.cross(n, rng.normal(size=3))
+        eps = np.deg2rad(rng.uniform(0.2, 1.0))  # tau 0.2-1 deg away from the normal
+        tau = rng.uniform(0.2, 0.4) * (np.cos(eps) * n + np.sin(eps) * w / np.linalg.norm(w))
+        Xf = Xi @ se3.pose(se3.rotation_from_axis_angle(n, 0.3), tau * d)
+        R, T, n, d = ground_truth(Xi, Xf, P)
+        pi, pf, pa = (image(K_METRIC, X, P) for X in (Xi, Xf, sideways(rng, Xi, d)))
+        dec = hg.decompose_with_auxiliary(K_METRIC, pi, pf, pa)
+        assert dec.case == "general" and dec.n_admissible == 2
+        assert "nearly coincide" in dec.warnings[0] and dec.runner_up_angle_deg < 5.0
         assert_solution(dec.solution, R, T, n)
 
 
@@ -383,7 +413,7 @@ def test_auxiliary_at_final_centre_does_not_disambiguate():
 
 def test_auxiliary_without_baseline():
     rng = np.random.default_rng(14)
-    for _ in range(20):
+    for _ in range(N_CASES):
         s = scene(rng, K_METRIC)
         Ra = se3.rotation_from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.05)
         pa = image(K_METRIC, s["Xi"] @ se3.pose(Ra, np.zeros(3)), s["P"])

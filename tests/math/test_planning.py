@@ -39,9 +39,11 @@ def test_quintic_time_law_boundary_conditions():
         np.testing.assert_allclose([f(0.0), f(1.0)], 0.0, atol=1e-15)
     tau = np.linspace(0, 1, 1001)
     h = 1e-6
-    np.testing.assert_allclose(quintic_rate(tau[1:-1]),
-                               (quintic(tau[1:-1] + h) - quintic(tau[1:-1] - h)) / (2 * h),
-                               atol=1e-8)
+    np.testing.assert_allclose(
+        quintic_rate(tau[1:-1]),
+        (quintic(tau[1:-1] + h) - quintic(tau[1:-1] - h)) / (2 * h),
+        atol=1e-8,
+    )
     assert np.all(np.diff(quintic(tau)) >= 0.0)
 
 
@@ -98,8 +100,7 @@ def test_plan_ends_on_the_desired_image_and_is_rigid(K):
             X_OCd = Xi @ pose(ref.R_d[k], ref.p_d_scaled[k] * d_i)
             p_C = points_in_camera(X_OCd, P)
             assert np.all(p_C[:, 2] > 0.0)
-            np.testing.assert_allclose(ref.features_desired[k], project(K, p_C),
-                                       atol=1e-8 * scale)
+            np.testing.assert_allclose(ref.features_desired[k], project(K, p_C), atol=1e-8 * scale)
             np.testing.assert_allclose(ref.depth_ratio[k], p_C[:, 2] / d_i, rtol=1e-8)
     assert n_checked >= 0.9 * N_CASES
 
@@ -115,8 +116,7 @@ def test_reference_rates_match_finite_differences():
 
 
 def test_chosen_path_keeps_points_in_front_and_respects_bounds():
-    limits = PlanLimits(max_linear_speed_mps=0.3, max_angular_speed_radps=0.5,
-                        distance_guess_m=1.0)
+    limits = PlanLimits(max_linear_speed_mps=0.3, max_angular_speed_radps=0.5, distance_guess_m=1.0)
     for P, Xi, Xf, Xa, p_i, p_f, p_a in cases(5):
         plan, dec = plan_from_images(PAPER_K, p_i, p_f, p_a, limits=limits)
         ref = plan.sample(np.linspace(0.0, plan.duration_s, 2001))
@@ -126,8 +126,9 @@ def test_chosen_path_keeps_points_in_front_and_respects_bounds():
         theta = plan.path.theta
         sdot = np.gradient(ref.s, ref.t)
         w = theta * np.abs(sdot)
-        v = limits.distance_guess_m * np.linalg.norm(np.gradient(ref.p_d_scaled, ref.t, axis=0),
-                                                     axis=1)
+        v = limits.distance_guess_m * np.linalg.norm(
+            np.gradient(ref.p_d_scaled, ref.t, axis=0), axis=1
+        )
         frac = limits.speed_fraction
         assert np.max(w) <= frac * limits.max_angular_speed_radps * (1 + 1e-3)
         if plan.duration_s > limits.min_duration_s:
@@ -192,8 +193,9 @@ def test_planning_error_when_every_path_loses_the_target():
     n = np.array([0.0, 0.0, 1.0])
     # the desired camera centre beyond the plane: every path crosses it
     with pytest.raises(PlanningError, match="no feasible camera path"):
-        plan_image_trajectory(PAPER_K, m, np.eye(3), np.array([0.0, 0.0, 2.0]), n,
-                              families=("straight",))
+        plan_image_trajectory(
+            PAPER_K, m, np.eye(3), np.array([0.0, 0.0, 2.0]), n, families=("straight",)
+        )
 
 
 def test_reference_features_vectorised_equals_single_samples():
@@ -206,6 +208,7 @@ def test_reference_features_vectorised_equals_single_samples():
         np.testing.assert_allclose(one.features_desired[0], many.features_desired[k], atol=1e-15)
     s = quintic(taus)
     p, dp = evaluate_path(plan.path, s)
-    x, dx, _ = reference_features(PAPER_K, plan.m_initial, plan.n_i, plan.path.w,
-                                  path_rotations(plan.path, s), p, dp)
+    x, dx, _ = reference_features(
+        PAPER_K, plan.m_initial, plan.n_i, plan.path.w, path_rotations(plan.path, s), p, dp
+    )
     np.testing.assert_allclose(x, many.features_desired, atol=1e-15)

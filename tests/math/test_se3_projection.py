@@ -35,15 +35,18 @@ def random_rotation(rng):
 
 
 def test_math_imports_without_pydrake():
-    code = ("import sys, vsdrake.math.se3, vsdrake.math.projection, vsdrake.math.homography, "
-            "vsdrake.math.planning, vsdrake.math.servo, vsdrake.math.plan_images, vsdrake.tasks; "
-            "assert 'pydrake' not in sys.modules, sorted(m for m in sys.modules if 'drake' in m)")
+    code = (
+        "import sys, vsdrake.math.se3, vsdrake.math.projection, vsdrake.math.homography, "
+        "vsdrake.math.planning, vsdrake.math.servo, vsdrake.math.plan_images, vsdrake.tasks; "
+        "assert 'pydrake' not in sys.modules, sorted(m for m in sys.modules if 'drake' in m)"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
     assert importlib.import_module("vsdrake.math")
 
 
-@pytest.mark.parametrize("theta", [0.0, 1e-15, 1e-12, 1e-6, 0.3, 2.0, np.pi - 1e-3,
-                                   np.pi - 1e-6, np.pi - 1e-12, np.pi])
+@pytest.mark.parametrize(
+    "theta", [0.0, 1e-15, 1e-12, 1e-6, 0.3, 2.0, np.pi - 1e-3, np.pi - 1e-6, np.pi - 1e-12, np.pi]
+)
 def test_axis_angle_round_trip_special_angles(theta):
     rng = np.random.default_rng(0)
     for _ in range(100):
@@ -69,8 +72,9 @@ def test_quaternion_and_pose_vector_round_trip():
     rng = np.random.default_rng(1)
     for _ in range(200):
         X = pose(random_rotation(rng), rng.normal(size=3))
-        np.testing.assert_allclose(pose_matrix_from_vector(pose_vector_from_matrix(X)), X,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            pose_matrix_from_vector(pose_vector_from_matrix(X)), X, atol=1e-12
+        )
 
 
 def test_body_twist_kinematics_match_the_se3_exponential():
@@ -104,25 +108,29 @@ def test_interaction_matrix_against_finite_differences():
             h = 1e-6
             X1 = X @ exp_twist(V, h)
             X0 = X @ exp_twist(V, -h)
-            fd = (project(K, points_in_camera(X1, P_C)) - project(K, points_in_camera(X0, P_C)))
-            np.testing.assert_allclose(J @ V, fd.ravel() / (2 * h),
-                                       rtol=1e-6, atol=1e-9 * K[0, 0])
+            fd = project(K, points_in_camera(X1, P_C)) - project(K, points_in_camera(X0, P_C))
+            np.testing.assert_allclose(J @ V, fd.ravel() / (2 * h), rtol=1e-6, atol=1e-9 * K[0, 0])
 
 
 def test_paper_interaction_block():
     """For K = diag(f, f, 1) the rows are the paper's Section V block (columns reordered)."""
     f, x, y, Z = 0.01, 0.002, -0.003, 2.0
     J = interaction_matrix(np.diag([f, f, 1.0]), np.array([[x, y]]), np.array([Z]))
-    paper = np.array([[-f / Z, 0, x / Z, x * y / f, -(f + x * x / f), y],
-                      [0, -f / Z, y / Z, f + y * y / f, -x * y / f, -x]])
+    paper = np.array(
+        [
+            [-f / Z, 0, x / Z, x * y / f, -(f + x * x / f), y],
+            [0, -f / Z, y / Z, f + y * y / f, -x * y / f, -x],
+        ]
+    )
     np.testing.assert_allclose(J, np.hstack([paper[:, 3:], paper[:, :3]]), atol=1e-15)
 
 
 def test_normalize_inverts_projection():
     rng = np.random.default_rng(4)
     P_C = np.column_stack([rng.uniform(-1, 1, (50, 2)), rng.uniform(0.5, 4, 50)])
-    np.testing.assert_allclose(normalize(PIXEL_K, project(PIXEL_K, P_C)),
-                               P_C[:, :2] / P_C[:, 2:], atol=1e-12)
+    np.testing.assert_allclose(
+        normalize(PIXEL_K, project(PIXEL_K, P_C)), P_C[:, :2] / P_C[:, 2:], atol=1e-12
+    )
 
 
 @pytest.mark.parametrize(
@@ -175,4 +183,3 @@ def test_bad_poses():
 def test_projection_of_focal_plane_point_raises():
     with pytest.raises(ValueError, match="focal plane"):
         project(np.eye(3), np.array([[1.0, 0.0, 0.0]]))
-

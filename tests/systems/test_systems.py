@@ -50,8 +50,7 @@ def test_kinematics_at_rest_and_no_feedthrough():
     ctx = kin.CreateDefaultContext()
     kin.GetInputPort("V_WC_C").FixValue(ctx, np.zeros(6))
     np.testing.assert_array_equal(kin.EvalTimeDerivatives(ctx).CopyToVector(), 0.0)
-    np.testing.assert_allclose(kin.GetOutputPort("X_WC").Eval(ctx).GetAsMatrix4(), X0,
-                               atol=1e-15)
+    np.testing.assert_allclose(kin.GetOutputPort("X_WC").Eval(ctx).GetAsMatrix4(), X0, atol=1e-15)
     assert not kin.HasAnyDirectFeedthrough()
 
 
@@ -63,8 +62,9 @@ def test_camera_projection_outputs():
     X_WC = X_WO @ Xi
     cam.GetInputPort("X_WC").FixValue(ctx, AbstractValue.Make(RigidTransform(X_WC)))
     p_C = points_in_camera(Xi, P)
-    np.testing.assert_allclose(cam.GetOutputPort("features").Eval(ctx),
-                               project(PAPER_K, p_C).ravel(), atol=1e-15)
+    np.testing.assert_allclose(
+        cam.GetOutputPort("features").Eval(ctx), project(PAPER_K, p_C).ravel(), atol=1e-15
+    )
     np.testing.assert_allclose(cam.GetOutputPort("depth").Eval(ctx), p_C[:, 2], atol=1e-12)
     inside = np.all(np.abs(project(PAPER_K, p_C)) <= 0.005, axis=1)
     np.testing.assert_array_equal(cam.GetOutputPort("visible").Eval(ctx), inside * 1.0)
@@ -105,8 +105,10 @@ def test_planner_plays_the_plan_and_slows_with_the_time_scale():
         planner = builder.AddSystem(ImageTrajectoryPlanner(plan, T))
         src = builder.AddSystem(ConstantVectorSource([beta]))
         builder.Connect(src.get_output_port(), planner.GetInputPort("time_scale"))
-        logs = {n: LogVectorOutput(planner.GetOutputPort(n), builder, T)
-                for n in ("features_desired", "features_desired_dot", "plan_phase")}
+        logs = {
+            n: LogVectorOutput(planner.GetOutputPort(n), builder, T)
+            for n in ("features_desired", "features_desired_dot", "plan_phase")
+        }
         diagram = builder.Build()
         sim = Simulator(diagram)
         sim.AdvanceTo(plan.duration_s / beta + 0.2)
@@ -114,11 +116,13 @@ def test_planner_plays_the_plan_and_slows_with_the_time_scale():
         t = logs["plan_phase"].FindLog(sim.get_context()).sample_times()
         np.testing.assert_allclose(data["features_desired"][0], p_i.ravel(), atol=1e-12)
         np.testing.assert_allclose(data["features_desired"][-1], p_f.ravel(), atol=1e-12)
-        np.testing.assert_allclose(data["plan_phase"][:, 0],
-                                   np.minimum(1.0, beta * t / plan.duration_s), atol=1e-9)
+        np.testing.assert_allclose(
+            data["plan_phase"][:, 0], np.minimum(1.0, beta * t / plan.duration_s), atol=1e-9
+        )
         ref = plan.sample_phase(data["plan_phase"][:, 0])
-        np.testing.assert_allclose(data["features_desired"], ref.features_desired.reshape(len(t), -1),
-                                   atol=1e-15)
+        np.testing.assert_allclose(
+            data["features_desired"], ref.features_desired.reshape(len(t), -1), atol=1e-15
+        )
 
 
 def test_planner_fixvalue_eval_and_unconnected_time_scale():
@@ -126,8 +130,9 @@ def test_planner_fixvalue_eval_and_unconnected_time_scale():
     planner = ImageTrajectoryPlanner(plan, 0.04)
     ctx = planner.CreateDefaultContext()
     np.testing.assert_allclose(planner.GetOutputPort("plan_phase").Eval(ctx), [0.0])
-    np.testing.assert_allclose(planner.GetOutputPort("pose_desired_scaled").Eval(ctx),
-                               [1, 0, 0, 0, 0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(
+        planner.GetOutputPort("pose_desired_scaled").Eval(ctx), [1, 0, 0, 0, 0, 0, 0], atol=1e-15
+    )
     sim = Simulator(planner)  # time_scale unconnected: nominal speed
     sim.AdvanceTo(plan.duration_s + 0.1)
     phase = planner.GetOutputPort("plan_phase").Eval(sim.get_context())
@@ -155,8 +160,7 @@ def test_controller_update_holds_the_command_in_state():
     assert np.linalg.norm(V[:3]) <= cfg.max_angular_speed_radps + 1e-12
     assert np.linalg.norm(V[3:]) <= cfg.max_linear_speed_mps + 1e-12
     assert np.linalg.norm(V) > 0.0
-    np.testing.assert_allclose(ctrl.GetOutputPort("feature_error").Eval(ctx),
-                               (p_f - p_i).ravel())
+    np.testing.assert_allclose(ctrl.GetOutputPort("feature_error").Eval(ctx), (p_f - p_i).ravel())
 
 
 def test_controller_rejects_nan_measurements():
@@ -171,10 +175,17 @@ def test_controller_rejects_nan_measurements():
         ctrl.EvalUniquePeriodicDiscreteUpdate(ctx)
 
 
-@pytest.mark.parametrize("field, value", [("period_s", 0.0), ("gain", -1.0),
-                                          ("max_linear_speed_mps", 0.0),
-                                          ("max_angular_speed_radps", -2.0),
-                                          ("distance_guess_m", 0.0), ("depth_mode", "magic")])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("period_s", 0.0),
+        ("gain", -1.0),
+        ("max_linear_speed_mps", 0.0),
+        ("max_angular_speed_radps", -2.0),
+        ("distance_guess_m", 0.0),
+        ("depth_mode", "magic"),
+    ],
+)
 def test_impossible_controller_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field if field != "depth_mode" else "depth_mode"):
         ControllerConfig(**{field: value})

@@ -30,8 +30,10 @@ def damped_pinv(J: np.ndarray, rcond: float = 1e-9, damping: float = 0.0) -> np.
     """
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     keep = s > rcond * s[0]
-    inv = np.where(keep, s / (s * s + damping * damping), 0.0) if damping else np.where(
-        keep, 1.0 / np.where(keep, s, 1.0), 0.0
+    inv = (
+        np.where(keep, s / (s * s + damping * damping), 0.0)
+        if damping
+        else np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
     )
     return (Vt.T * inv) @ U.T
 

@@ -300,7 +300,7 @@ def _decompose(H: np.ndarray, U: np.ndarray, s: np.ndarray, Vt: np.ndarray, tol:
     T = np.einsum("kmij,kmj->kmi", H[:, None] - R, N)
     out = []
     for j in range(H.shape[0]):
-        if s1[j] - s3[j] < tol:  # pure rotation: R = closest rotation to H
+        if a[j, 0, 0] == 0.0 and b[j, 0, 0] == 0.0:  # pure rotation: R = closest rotation to H
             Rj = U[j] @ Vt[j]
             if np.linalg.det(Rj) < 0.0:
                 Rj = (U[j] * [1.0, 1.0, -1.0]) @ Vt[j]
@@ -324,8 +324,9 @@ def decompose_homography(H: np.ndarray, tol: float = 1e-6) -> list[HomographySol
     ----------
     H : (3, 3), with the positive-depth sign of :func:`euclidean_homography`; its scale is
         normalised here (``sigma_2 = 1``).
-    tol : threshold on ``sigma_1 - sigma_3`` (pure rotation) and on ``sigma_1 - 1``,
-        ``1 - sigma_3`` (two equal singular values). Use ~1e-3 with noisy data.
+    tol : two singular values are equal if ``sigma_1 - 1 < tol`` or ``1 - sigma_3 < tol``
+        (translation along the normal); both, e.g. ``sigma_1 - sigma_3 < tol``, mean a pure
+        rotation. Use ~1e-3 with noisy data.
 
     Returns
     -------
@@ -472,24 +473,24 @@ def decompose_with_auxiliary(
 
     ``H_if`` and ``H_ia`` are estimated as in :func:`euclidean_homography`, decomposed and
     filtered (:func:`filter_positive_depth`, all points in both views). Both are written in
-    ``F_i``, so the true ``n_i`` is in both admissible sets: ``(k*, l*) = argmin ||N_k - N'_l||``
-    is accepted if its angle is below ``max_normal_angle_deg`` and the best competing (i, f)
+    ``F_i``, so the true ``n_i`` is in both sets: ``(k*, l*) = argmin ||N_k - N'_l||`` is
+    accepted if its angle is below ``max_normal_angle_deg`` and the best other (i, f)
     solution's is at least ``max(max_normal_angle_deg, 2 * best)``, or if the two (i, f)
-    normals are themselves closer than ``max_normal_angle_deg`` (near a translation along the
-    normal; warning). A unique admissible (i, f) solution is taken as is.
+    normals are themselves closer than ``max_normal_angle_deg`` (they nearly coincide near a
+    translation along the normal; warning). A unique admissible (i, f) solution is taken as is.
 
-    Pure rotation (``sigma_1 - sigma_3 < tol_pure_rotation``; ``"trivial"`` if also
-    ``max|H - I| < tol_pure_rotation``): ``R_fi`` = closest rotation to ``H`` (``I`` if
-    trivial), ``T = 0``, and ``n_i`` from the admissible (i, a) solution with the smallest
-    rotation. This **assumes that the auxiliary view is a pure translation of the initial
-    camera**: that rotation must be below ``max_normal_angle_deg`` and half the runner-up's.
+    Pure rotation (see :func:`decompose_homography`; ``"trivial"`` if also ``max|H - I| <
+    tol_pure_rotation``): ``R_fi`` = closest rotation to ``H`` (``I`` if trivial), ``T = 0``,
+    and ``n_i`` from the admissible (i, a) solution with the smallest rotation. This **assumes
+    that the auxiliary view is a pure translation of the initial camera**: that rotation must
+    be below ``max_normal_angle_deg`` and half the runner-up's.
 
     Parameters
     ----------
     K : (3, 3) intrinsics.
     p_initial, p_desired, p_auxiliary : (N, 2) image points of views i, f, a in K's
         coordinates (N >= 4, same order, no three collinear).
-    tol_pure_rotation : threshold on singular values (~1e-3 with noisy images).
+    tol_pure_rotation : singular-value tolerance (~1e-3 with noisy images).
     max_normal_angle_deg : acceptance threshold [deg], see above.
 
     Raises

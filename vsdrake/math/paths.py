@@ -23,7 +23,15 @@ import numpy as np
 
 from .se3 import rotation_from_axis_angle
 
-__all__ = ["PathSpec", "make_path", "evaluate_path", "path_rotations", "cross3", "PATH_FAMILIES", "SMALL_ANGLE"]
+__all__ = [
+    "PathSpec",
+    "make_path",
+    "evaluate_path",
+    "path_rotations",
+    "cross3",
+    "PATH_FAMILIES",
+    "SMALL_ANGLE",
+]
 
 #: Below this rotation angle [rad] the helix is replaced by its limit, the straight line.
 SMALL_ANGLE = 1e-6

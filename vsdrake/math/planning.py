@@ -18,7 +18,7 @@ import numpy as np
 
 from .paths import PATH_FAMILIES, PathSpec, evaluate_path, make_path, path_rotations
 from .projection import bounds_margin
-from .se3 import axis_angle_from_rotation, skew
+from .se3 import axis_angle_from_rotation
 from .timelaw import QUINTIC_PEAK_RATE, normalized_time, quintic, quintic_rate
 
 __all__ = [
@@ -62,7 +62,9 @@ class PlanLimits:
             if not getattr(self, key) > 0.0:
                 raise ValueError(f"PlanLimits.{key} must be > 0, got {getattr(self, key)}")
         if not 0.0 < self.speed_fraction <= 1.0:
-            raise ValueError(f"PlanLimits.speed_fraction must be in (0, 1], got {self.speed_fraction}")
+            raise ValueError(
+                f"PlanLimits.speed_fraction must be in (0, 1], got {self.speed_fraction}"
+            )
         if self.duration_s is not None and not self.duration_s >= 0.0:
             raise ValueError(f"PlanLimits.duration_s must be >= 0, got {self.duration_s}")
 
@@ -151,8 +153,10 @@ def reference_features(K, m_initial, n_i, w, R_d, p, dp):
     c = m_initial @ n_i  # (N,)
     Rt = np.swapaxes(R_d, 1, 2)
     # columns: [m_1 ... m_N, p, dp] rotated back by R_d^T in one stacked product
-    V = np.concatenate([np.broadcast_to(m_initial.T, (S, 3, m_initial.shape[0])),
-                        p[:, :, None], dp[:, :, None]], axis=2)
+    V = np.concatenate(
+        [np.broadcast_to(m_initial.T, (S, 3, m_initial.shape[0])), p[:, :, None], dp[:, :, None]],
+        axis=2,
+    )
     RV = Rt @ V
     q = RV[:, :, :-2] - RV[:, :, -2:-1] * c  # (S, 3, N)
     Rdp = RV[:, :, -1:]
@@ -174,8 +178,12 @@ def paper_preferred_family(path_screw: PathSpec, n_i: np.ndarray, R_fi: np.ndarr
     v_p = path_screw.v_p
     mirror = v_p is not None and float(v_p @ n_i) > 0.0 and not path_screw.linear
     long = (n_i[2] <= 0.0 or (R_fi @ n_i)[2] <= 0.0) and path_screw.theta > 0.0
-    return {(False, False): "screw", (True, False): "mirrored", (False, True): "long",
-            (True, True): "long_mirrored"}[(mirror, long)]
+    return {
+        (False, False): "screw",
+        (True, False): "mirrored",
+        (False, True): "long",
+        (True, True): "long_mirrored",
+    }[(mirror, long)]
 
 
 def _assess(K, bounds, m_i, n_i, specs, s_grid):
@@ -202,8 +210,11 @@ def _assess(K, bounds, m_i, n_i, specs, s_grid):
             why = "puts a point behind the camera"
         elif min_plane[k] <= 0.0:
             why = "crosses the target plane"
-        reports.append(CandidateReport(sp.family, not why, float(margins[k]), float(min_z[k]),
-                                       float(min_plane[k]), why))
+        reports.append(
+            CandidateReport(
+                sp.family, not why, float(margins[k]), float(min_z[k]), float(min_plane[k]), why
+            )
+        )
     return reports, [e[1] for e in evals]
 
 

@@ -87,16 +87,16 @@ def validate_target_points(points_O: np.ndarray, name: str = "points_O") -> np.n
         raise ValueError(f"{name}: all points coincide")
     sv = np.linalg.svd((P - c) / size, compute_uv=False)
     if sv[2] > 1e-9 * np.sqrt(P.shape[0]):
-        raise ValueError(f"{name}: points are not coplanar (out-of-plane singular value {sv[2]:.3g})")
+        raise ValueError(
+            f"{name}: points are not coplanar (out-of-plane singular value {sv[2]:.3g})"
+        )
     n = P.shape[0]
     for a in range(n):
         for b in range(a + 1, n):
             for d in range(b + 1, n):
                 area = np.linalg.norm(np.cross(P[b] - P[a], P[d] - P[a])) / size**2
                 if area < 1e-6:
-                    raise ValueError(
-                        f"{name}: points {a}, {b}, {d} are collinear or repeated"
-                    )
+                    raise ValueError(f"{name}: points {a}, {b}, {d} are collinear or repeated")
     return P
 
 

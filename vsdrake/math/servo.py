@@ -23,8 +23,14 @@ from .control import bounded_twist, damped_pinv
 from .homography import depth_ratios, euclidean_homography
 from .projection import interaction_matrix, normalize
 
-__all__ = ["DEPTH_MODES", "ControllerConfig", "ServoModel", "ServoState", "initial_state",
-           "servo_step"]
+__all__ = [
+    "DEPTH_MODES",
+    "ControllerConfig",
+    "ServoModel",
+    "ServoState",
+    "initial_state",
+    "servo_step",
+]
 
 DEPTH_MODES = ("plane", "point", "true", "constant")
 
@@ -59,8 +65,14 @@ class ControllerConfig:
     beta_ramp_s: float = 0.5
 
     def __post_init__(self):
-        for key in ("period_s", "gain", "max_linear_speed_mps", "max_angular_speed_radps",
-                    "distance_guess_m", "beta_ramp_s"):
+        for key in (
+            "period_s",
+            "gain",
+            "max_linear_speed_mps",
+            "max_angular_speed_radps",
+            "distance_guess_m",
+            "beta_ramp_s",
+        ):
             value = getattr(self, key)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"ControllerConfig.{key} must be a positive number, got {value}")
@@ -97,8 +109,9 @@ class ServoModel:
         """Build from the initial image, the plane normal and the homography initial -> desired."""
         p_initial = np.asarray(p_initial, dtype=float)
         m = np.column_stack([normalize(K, p_initial), np.ones(len(p_initial))])
-        return cls(np.asarray(K, float), p_initial, m, np.asarray(n_i, float),
-                   depth_ratios(H_if, m, n_i))
+        return cls(
+            np.asarray(K, float), p_initial, m, np.asarray(n_i, float), depth_ratios(H_if, m, n_i)
+        )
 
 
 @dataclass(frozen=True)
@@ -175,8 +188,9 @@ def servo_step(
     theta_hat, rho_hat = state.theta_hat, state.rho_hat
     if mode == "plane":
         zeta = depth_ratios(euclidean_homography(K, model.p_initial, p), model.m_initial, model.n_i)
-        theta_hat, innovation = dep.plane_correct(theta_hat, state.s_hat, x_n, zeta,
-                                                  state.V_WC_C, T, g)
+        theta_hat, innovation = dep.plane_correct(
+            theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g
+        )
         Z = zeta / theta_hat
     elif mode == "point":
         rho_hat, innovation = dep.point_correct(rho_hat, state.s_hat, x_n, state.V_WC_C, T, g)
@@ -194,8 +208,15 @@ def servo_step(
     error = np.asarray(features_desired, dtype=float) - x
     xd_dot = np.asarray(features_desired_dot, dtype=float) if config.feedforward else 0.0 * x
     beta_cap = min(1.0, state.time_scale + T / config.beta_ramp_s)
-    V, beta = bounded_twist(J_pinv, error, xd_dot, config.gain, config.max_angular_speed_radps,
-                            config.max_linear_speed_mps, beta_cap)
+    V, beta = bounded_twist(
+        J_pinv,
+        error,
+        xd_dot,
+        config.gain,
+        config.max_angular_speed_radps,
+        config.max_linear_speed_mps,
+        beta_cap,
+    )
 
     if mode == "plane":
         s_hat = dep.plane_predict(theta_hat, state.s_hat, innovation, x_n, zeta, V, T, g)
@@ -203,5 +224,12 @@ def servo_step(
         rho_hat, s_hat = dep.point_predict(rho_hat, state.s_hat, innovation, x_n, V, T, g)
     else:
         s_hat = x_n
-    return replace(state, V_WC_C=V, time_scale=beta, theta_hat=theta_hat, rho_hat=rho_hat,
-                   s_hat=s_hat, depth_estimate=Z)
+    return replace(
+        state,
+        V_WC_C=V,
+        time_scale=beta,
+        theta_hat=theta_hat,
+        rho_hat=rho_hat,
+        s_hat=s_hat,
+        depth_estimate=Z,
+    )

@@ -1,0 +1,283 @@
+"""Tests of vsdrake.batch: executors, determinism, streaming, errors, killed workers, resume."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from vsdrake.batch import read_stream, run_suite, stream_path
+from vsdrake.runner import RunConfig, with_overrides
+from vsdrake.suites import random_suite
+from vsdrake.tasks import Task, TaskSuite, load_tasks, save_tasks
+
+SHORT = with_overrides(RunConfig(), settle_time_s=2.0)
+CALLS: list[str] = []  # names run by fake_task in this process (workers=0)
+
+
+def fake_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
+    """A cheap deterministic task function, steered by ``task.extra`` (module level: picklable).
+
+    ``extra["sleep"]``: sleep this long first. ``extra["raise"]``: raise ValueError. ``extra["kill_once"]``: a marker path; kill the own
+    worker process if the marker does not exist yet (creating it). ``extra["kill"]``: always
+    kill the own worker process.
+    """
+    CALLS.append(task.name)
+    time.sleep(task.extra.get("sleep", 0.0))
+    if task.extra.get("raise"):
+        raise ValueError(f"bad task {task.name}")
+    marker = task.extra.get("kill_once")
+    if task.extra.get("kill") or (marker and not os.path.exists(marker)):
+        if marker:
+            Path(marker).touch()
+        time.sleep(0.2)  # let the other tasks get in flight
+        os.kill(os.getpid(), signal.SIGKILL)
+    x = float(task.X_OC_initial[0, 3])
+    return {"name": task.name, "method": config.method, "status": "converged", "x": x,
+            "y": [x, 2.0 * x], "wall_time_s": 0.0}
+
+
+def fake_suite(n: int, **extras: dict) -> TaskSuite:
+    """``n`` tasks ``t0..``; ``extras[name]`` becomes that task's ``extra``."""
+    base = random_suite(n, 7)
+    tasks = tuple(Task(f"t{i}", t.X_OC_initial, t.X_OC_desired, extra=extras.get(f"t{i}", {}))
+                  for i, t in enumerate(base.tasks))
+    return TaskSuite(base.camera, base.points_O, tasks)
+
+
+def lines(path: Path) -> list[str]:
+    return path.read_text().splitlines() if path.exists() else []
+
+
+def assert_same_results(a: list[dict], b: list[dict], rtol: float = 1e-12) -> None:
+    """Same tasks in the same order, same keys, numbers equal to ``rtol`` (not wall time)."""
+    assert [r["name"] for r in a] == [r["name"] for r in b]
+
+    def same(x, y, key):
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            if isinstance(x, list):
+                assert isinstance(y, list) and len(x) == len(y), key
+                for u, v in zip(x, y, strict=True):
+                    same(u, v, key)
+            else:
+                assert x == y, key
+        elif not (math.isnan(x) and math.isnan(y)):
+            assert y == pytest.approx(x, rel=rtol, abs=rtol), key
+
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.keys() == rb.keys(), ra["name"]
+        for key in ra.keys() - {"wall_time_s"}:
+            same(ra[key], rb[key], f"{ra['name']}.{key}")
+
+
+def test_stream_path():
+    assert stream_path("a/r.json") == Path("a/r.jsonl")
+    assert stream_path("r") == Path("r.jsonl")
+    assert stream_path("r.out") == Path("r.out.jsonl")
+
+
+def test_same_results_serial_process_pool_and_dask(tmp_path):
+    """workers=1, workers=2 and a Dask LocalCluster give the same numbers, in task order."""
+    distributed = pytest.importorskip("distributed")
+    suite = random_suite(4, 11)
+    r1 = run_suite(suite, SHORT, tmp_path / "w1.json", workers=1)
+    r2 = run_suite(suite, SHORT, tmp_path / "w2.json", workers=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        rd = run_suite(suite, SHORT, tmp_path / "dask.json", scheduler=cluster.scheduler_address)
+    assert [r["name"] for r in r1] == list(suite.names)
+    assert all(r["status"] != "error" for r in r1), [r.get("message") for r in r1]
+    assert "final_position_error_m" in r1[0] and "task_rotation_deg" in r1[0]
+    assert_same_results(r1, r2)
+    assert_same_results(r1, rd)
+    for name in ("w1", "w2", "dask"):
+        final = json.loads((tmp_path / f"{name}.json").read_text())["results"]
+        assert final == {"w1": r1, "w2": r2, "dask": rd}[name]
+        streamed = read_stream(tmp_path / f"{name}.jsonl")
+        assert [streamed[n] for n in suite.names] == final
+
+
+def test_stream_is_written_as_results_come(tmp_path):
+    suite = fake_suite(3)
+    out = tmp_path / "r.json"
+    seen = []
+
+    def on_result(done, total, result):
+        seen.append((done, total, result["name"], len(lines(stream_path(out)))))
+
+    results = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task,
+                        on_result=on_result)
+    assert seen == [(1, 3, "t0", 1), (2, 3, "t1", 2), (3, 3, "t2", 3)]
+    assert [json.loads(s) for s in lines(stream_path(out))] == results
+    assert json.loads(out.read_text()) == {"results": results}
+
+
+def test_a_task_that_raises_is_recorded_and_the_others_finish(tmp_path):
+    suite = fake_suite(4, t1={"raise": True})
+    results = run_suite(suite, RunConfig(), tmp_path / "r.json", workers=2, task_fn=fake_task)
+    assert [r["status"] for r in results] == ["converged", "error", "converged", "converged"]
+    bad = results[1]
+    assert bad["message"] == "ValueError: bad task t1" and "executor_error" not in bad
+    assert bad["converged"] is False and bad["method"] == "planned"
+    assert 0.0 <= bad["task_rotation_deg"] <= 180.0 and bad["task_distance_ratio"] > 0.0
+    assert_same_results(results, run_suite(suite, RunConfig(), tmp_path / "s.json", workers=0,
+                                           task_fn=fake_task))
+
+
+def test_a_killed_worker_is_replaced_and_its_tasks_resubmitted(tmp_path):
+    marker = tmp_path / "killed"
+    suite = fake_suite(6, t2={"kill_once": str(marker)})
+    results = run_suite(suite, RunConfig(), tmp_path / "r.json", workers=2, task_fn=fake_task)
+    assert marker.exists()
+    assert [r["status"] for r in results] == ["converged"] * 6
+    assert_same_results(results, run_suite(fake_suite(6), RunConfig(), tmp_path / "s.json",
+                                           workers=0, task_fn=fake_task))
+
+
+def test_a_task_killing_its_worker_twice_is_the_only_error(tmp_path):
+    """t0 is in flight when t1 kills its worker: both are resubmitted, each alone, so only
+    t1 (which kills its worker again) is recorded as an error."""
+    suite = fake_suite(5, t0={"sleep": 1.5}, t1={"kill": True})
+    results = run_suite(suite, RunConfig(), tmp_path / "r.json", workers=2, task_fn=fake_task)
+    assert [r["status"] for r in results] == ["converged", "error"] + ["converged"] * 3
+    assert results[1]["executor_error"] is True
+    assert "worker process died" in results[1]["message"]
+    assert "BrokenProcessPool" in results[1]["message"]
+
+
+def test_resume_runs_only_what_is_missing(tmp_path):
+    suite = fake_suite(5)
+    out = tmp_path / "r.json"
+    full = run_suite(suite, RunConfig(), tmp_path / "full.json", workers=0, task_fn=fake_task)
+    stream = stream_path(out)
+    kept = [json.dumps(full[3]), json.dumps(full[0])]
+    err = dict(full[1], status="error", message="executor failed: x", executor_error=True)
+    stream.write_text("\n".join([*kept, json.dumps(err), '{"name": "t4", "sta']))  # cut line
+    CALLS.clear()
+    results = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task, resume=True)
+    assert CALLS == ["t1", "t2", "t4"]  # t1: its executor error counts as missing
+    assert results == full
+    after = lines(stream)
+    assert after[:2] == kept and len(after) == 4 + 3
+    assert json.loads(out.read_text())["results"] == full
+    CALLS.clear()
+    assert run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task, resume=True) == full
+    assert CALLS == []
+
+
+def test_resume_keeps_task_errors_and_refuses_another_method(tmp_path):
+    suite = fake_suite(2, t0={"raise": True})
+    out = tmp_path / "r.json"
+    first = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task)
+    CALLS.clear()
+    assert run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task, resume=True) == first
+    assert CALLS == []
+    with pytest.raises(ValueError, match="holds 'planned' results"):
+        run_suite(suite, RunConfig(method="classical"), out, workers=0, resume=True)
+    # without --resume the stream starts afresh
+    run_suite(fake_suite(2), RunConfig(), out, workers=0, task_fn=fake_task)
+    assert [json.loads(s)["status"] for s in lines(stream_path(out))] == ["converged"] * 2
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="workers"):
+        run_suite(fake_suite(1), RunConfig(), tmp_path / "r.json", workers=-1)
+    with pytest.raises(ValueError, match="max_in_flight"):
+        run_suite(fake_suite(1), RunConfig(), tmp_path / "r.json", max_in_flight=0)
+
+
+# --- the real command, killed --------------------------------------------------------------
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for f in Path(f"/proc/{pid}/task").glob("*/children"):
+        with contextlib.suppress(OSError):
+            found += [int(c) for c in f.read_text().split()]
+    return found
+
+
+def _is_pool_worker(pid: int) -> bool:
+    try:
+        return b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+
+
+def _start_run(tasks: Path, out: Path, *extra: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "vsdrake.cli", "run", "--tasks", str(tasks), "--out", str(out),
+           "--workers", "2", "-q", *extra]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_first_line(proc: subprocess.Popen, stream: Path) -> list[str]:
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and proc.poll() is None:
+        if stream.exists() and stream.read_text().count("\n") >= 1:
+            return stream.read_text().splitlines()
+        time.sleep(0.01)
+    pytest.fail(f"no result streamed (rc={proc.poll()})")
+
+
+@pytest.fixture(scope="module")
+def task_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("tasks") / "random10.json"
+    save_tasks(random_suite(10, 21), path)
+    return path
+
+
+def test_cli_run_survives_a_killed_worker(tmp_path, task_file):
+    out = tmp_path / "r.json"
+    proc = _start_run(task_file, out)
+    try:
+        _wait_for_first_line(proc, stream_path(out))
+        workers = [p for p in _children(proc.pid) if _is_pool_worker(p)]
+        assert workers, "no pool worker found"
+        before = lines(stream_path(out))
+        os.kill(workers[0], signal.SIGKILL)
+        _, stderr = proc.communicate(timeout=180)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, stderr
+    assert len(before) < 10, "the run ended before the kill"
+    assert "a worker process died" in stderr
+    after = lines(stream_path(out))
+    assert after[: len(before)] == before  # nothing finished is lost or rewritten
+    final = json.loads(out.read_text())["results"]
+    assert [r["name"] for r in final] == list(load_tasks(task_file).names)
+    assert all(r["status"] != "error" for r in final), [r["message"] for r in final]
+
+
+def test_cli_run_killed_then_resumed(tmp_path, task_file):
+    out = tmp_path / "r.json"
+    proc = _start_run(task_file, out)
+    try:
+        _wait_for_first_line(proc, stream_path(out))
+        kids = _children(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        for pid in kids:  # the orphaned pool workers (and resource tracker) of the killed run
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+    finally:
+        proc.kill()
+    before = lines(stream_path(out))
+    assert 1 <= len(before) < 10 and not out.exists()
+    resumed = _start_run(task_file, out, "--resume")
+    stdout, stderr = resumed.communicate(timeout=180)
+    assert resumed.returncode == 0, stderr
+    done_before = {json.loads(s)["name"] for s in before if s.endswith("}")}
+    after = lines(stream_path(out))
+    assert after[: len(before)] == before
+    assert len(after) == len(before) + 10 - len(done_before)  # only the missing ones ran
+    final = json.loads(out.read_text())["results"]
+    assert [r["name"] for r in final] == list(load_tasks(task_file).names)
+    assert all(r["status"] != "error" for r in final)

@@ -1,0 +1,83 @@
+"""Each example runs end to end into ``tmp_path`` (short horizons) and reports sane numbers."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def load_example(name: str):
+    spec = importlib.util.spec_from_file_location(f"example_{name}", EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def check_pngs(directory: Path, names: list[str]) -> None:
+    for name in names:
+        path = directory / name
+        assert path.is_file(), f"missing {path}"
+        assert path.stat().st_size > 5000, f"{path} is suspiciously small"
+
+
+@pytest.mark.parametrize("name", ["paper_simulations", "roll_180", "plan_paper_tasks"])
+def test_example_default_out_dir(name):
+    args = load_example(name).build_parser().parse_args([])
+    assert args.out == f"out/{name}"
+
+
+def test_paper_simulations(tmp_path, capsys):
+    assert load_example("paper_simulations").main(["--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["distance_guess_factor"] == 0.5 and summary["depth_mode"] == "plane"
+    runs = {r["name"]: r for r in summary["runs"]}
+    assert set(runs) == {"paper_sim1", "paper_sim2"}
+    for name, run in runs.items():
+        assert run["distance_guess_m"] == pytest.approx(0.5 * run["true_distance_m"])
+        assert run["initial_depth_estimate_error"] == pytest.approx(0.5, abs=1e-6)
+        assert run["converged"], run["message"]
+        assert run["final_position_error_m"] < 1e-3 and run["final_rotation_error_deg"] < 0.1
+        assert run["final_depth_estimate_error"] < 0.05
+        assert not run["left_image"]
+        stems = [f"{name}_planned_{k}.png" for k in ("views", "velocities", "errors", "paths")]
+        check_pngs(tmp_path, stems)
+        assert sorted(Path(f).name for f in run["figures"]) == sorted(stems)
+    assert "paper_sim2: converged" in capsys.readouterr().out
+
+
+def test_paper_simulations_short_horizon(tmp_path):
+    ex = load_example("paper_simulations")
+    assert ex.main(["--out", str(tmp_path), "--tasks", "paper_sim1", "--max-time", "1.0"]) == 0
+    (run,) = json.loads((tmp_path / "summary.json").read_text())["runs"]
+    assert run["status"] == "not_converged" and run["sim_time_s"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_roll_180_planned_converges_classical_backs_away(tmp_path):
+    ex = load_example("roll_180")
+    assert ex.main(["--out", str(tmp_path), "--classical-time", "3"]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    planned, classical = s["planned"], s["classical"]
+    assert planned["converged"] and planned["max_distance_m"] < 1.01
+    assert planned["final_rotation_error_deg"] < 0.1
+    assert not classical["converged"] and classical["status"] == "not_converged"
+    assert classical["sim_time_s"] == pytest.approx(3.0, abs=0.05)
+    assert classical["final_distance_m"] > 2.0 * classical["initial_distance_m"]
+    assert classical["min_rotation_error_deg"] > 179.0  # it never rotates
+    check_pngs(tmp_path, [f"roll_180_{k}.png" for k in ("image_paths", "distance", "velocities")])
+
+
+def test_plan_paper_tasks(tmp_path):
+    assert load_example("plan_paper_tasks").main(["--out", str(tmp_path), "--samples", "60"]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert [p["name"] for p in s["plans"]] == ["paper_sim1", "paper_sim2"]
+    for p in s["plans"]:
+        assert p["duration_s"] > 0.0 and p["variant"] in p["feasible_candidates"]
+        assert p["min_image_margin"] >= 0.0  # the planned paths stay inside the image
+    plans = json.loads((tmp_path / "plans.json").read_text())["plans"]
+    assert len(plans[0]["features_desired"]) == 60
+    check_pngs(tmp_path, ["paper_sim1_plan.png", "paper_sim2_plan.png"])
