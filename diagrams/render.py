@@ -58,7 +58,7 @@ def normalized_dot(diagram, max_depth: int = 1) -> str:
             ids[key] = str(len(ids) + 1)
         return prefix + ids[key]
 
-    lines = re.sub(r"(\b(?:s|cluster|_))(\d+)", renumber, dot).split("\n")
+    lines = re.sub(r"(\b(?:s|cluster|clusters|_))(\d+)", renumber, dot).split("\n")
     edges = [k for k, line in enumerate(lines) if "->" in line]  # edge order is not stable
     for k, line in zip(edges, sorted(lines[k] for k in edges), strict=True):
         lines[k] = line

@@ -35,11 +35,23 @@ from vsdrake.suites import builtin_suite
 
 NAME = "paper_simulations"
 TASKS = ("paper_sim1", "paper_sim2")
-METRIC_KEYS = ("status", "converged", "message", "final_position_error_m",
-               "final_rotation_error_deg", "final_feature_error", "max_tracking_error",
-               "final_depth_estimate_error", "plan_variant", "plan_duration_s", "sim_time_s",
-               "time_to_converge_s", "left_image", "peak_linear_speed_mps",
-               "peak_angular_speed_radps")
+METRIC_KEYS = (
+    "status",
+    "converged",
+    "message",
+    "final_position_error_m",
+    "final_rotation_error_deg",
+    "final_feature_error",
+    "max_tracking_error",
+    "final_depth_estimate_error",
+    "plan_variant",
+    "plan_duration_s",
+    "sim_time_s",
+    "time_to_converge_s",
+    "left_image",
+    "peak_linear_speed_mps",
+    "peak_angular_speed_radps",
+)
 
 
 def _jsonable(x):
@@ -62,8 +74,11 @@ def depth_error_at(record, t: float) -> float:
 def run_simulation(suite, task, args) -> dict:
     """Simulate one task; returns its summary entry (metrics, set-up, figure paths)."""
     d_i = plane_distance(task.X_OC_initial, suite.points_O)  # ground truth: set-up only
-    config = ControllerConfig(depth_mode=args.depth_mode, gain=args.gain,
-                              distance_guess_m=args.distance_guess_factor * d_i)
+    config = ControllerConfig(
+        depth_mode=args.depth_mode,
+        gain=args.gain,
+        distance_guess_m=args.distance_guess_factor * d_i,
+    )
     loop = build_planned_ibvs(scenario_from_task(suite, task), config)
     record = simulate(loop, RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time))
     metrics = compute_metrics(record)
@@ -85,14 +100,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=f"out/{NAME}", help="directory for figures and summary.json")
     p.add_argument("--tasks", nargs="+", choices=TASKS, default=list(TASKS))
-    p.add_argument("--distance-guess-factor", type=float, default=0.5,
-                   help="controller's guess of d_i as a multiple of the true d_i")
+    p.add_argument(
+        "--distance-guess-factor",
+        type=float,
+        default=0.5,
+        help="controller's guess of d_i as a multiple of the true d_i",
+    )
     p.add_argument("--depth-mode", choices=DEPTH_MODES, default="plane")
     p.add_argument("--gain", type=float, default=ControllerConfig().gain, help="k [1/s]")
-    p.add_argument("--settle-time", type=float, default=RunOptions().settle_time_s,
-                   help="simulated time after the plan [s]")
-    p.add_argument("--max-time", type=float, default=None,
-                   help="hard limit of the simulated time [s] (short runs)")
+    p.add_argument(
+        "--settle-time",
+        type=float,
+        default=RunOptions().settle_time_s,
+        help="simulated time after the plan [s]",
+    )
+    p.add_argument(
+        "--max-time",
+        type=float,
+        default=None,
+        help="hard limit of the simulated time [s] (short runs)",
+    )
     return p
 
 
@@ -104,18 +131,30 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     suite = builtin_suite("paper")
     runs = [run_simulation(suite, suite.task(name), args) for name in args.tasks]
-    summary = {"example": NAME, "distance_guess_factor": args.distance_guess_factor,
-               "depth_mode": args.depth_mode, "runs": runs}
+    summary = {
+        "example": NAME,
+        "distance_guess_factor": args.distance_guess_factor,
+        "depth_mode": args.depth_mode,
+        "runs": runs,
+    }
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
     for r in runs:
-        print(f"{r['name']}: {r['status']} (plan '{r['plan_variant']}', "
-              f"t_f = {r['plan_duration_s']:.2f} s, ran {r['sim_time_s']:.2f} s); "
-              f"d_i guess {r['distance_guess_m']:.3g} m vs true {r['true_distance_m']:.3g} m")
-        print(f"  final error {r['final_position_error_m']:.2e} m, "
-              f"{r['final_rotation_error_deg']:.2e} deg; max tracking error "
-              f"{r['max_tracking_error']:.2e}; depth-estimate error {100 * r['initial_depth_estimate_error']:.0f}% "
-              f"at t=0, {100 * r['depth_estimate_error_at_plan_end']:.2f}% at t_f, "
-              f"{100 * r['final_depth_estimate_error']:.2f}% at the end")
+        print(
+            f"{r['name']}: {r['status']} (plan '{r['plan_variant']}', "
+            f"t_f = {r['plan_duration_s']:.2f} s, ran {r['sim_time_s']:.2f} s); "
+            f"d_i guess {r['distance_guess_m']:.3g} m vs true {r['true_distance_m']:.3g} m"
+        )
+        print(
+            f"  final pose error {r['final_position_error_m']:.2e} m, "
+            f"{r['final_rotation_error_deg']:.2e} deg; max tracking error "
+            f"{1e3 * r['max_tracking_error']:.3f} mm on the sensor"
+        )
+        print(
+            f"  depth-estimate error |Z^/Z - 1|: "
+            f"{100 * r['initial_depth_estimate_error']:.0f}% at t = 0, "
+            f"{100 * r['depth_estimate_error_at_plan_end']:.2f}% at t_f, "
+            f"{100 * r['final_depth_estimate_error']:.2f}% at the end"
+        )
         for f in r["figures"]:
             print(f"  figure {f}")
     print(f"summary {out / 'summary.json'}")

@@ -7,8 +7,8 @@ and 5c/5d without the real trajectories: the planned image paths inside the imag
 the scaled reference camera path ``p_d / d_i`` in the initial camera frame with the scaled
 target (:func:`vsdrake.plotting.save_plan_figures`). The plan's shape uses the images only;
 its duration ``t_f`` follows from the speed bounds and a guess of ``d_i``, by default the true
-one (ground truth, for this time scale only; ``--distance-guess`` overrides it). Also writes ``plans.json`` (the entries
-of ``vsdrake plan``) and ``summary.json``::
+one (ground truth, for this time scale only; ``--distance-guess`` overrides it). Also writes
+``plans.json`` (the entries of ``vsdrake plan``) and ``summary.json``::
 
     python examples/plan_paper_tasks.py --out out/plan_paper_tasks
 """
@@ -45,8 +45,9 @@ def plan_summary(suite, plan: dict) -> dict:
         "homography_case": plan["homography_case"],
         "warnings": plan["warnings"],
         "feasible_candidates": [c["family"] for c in plan["candidates"] if c["feasible"]],
-        "rejected_candidates": {c["family"]: c["rejected_because"] for c in plan["candidates"]
-                                if not c["feasible"]},
+        "rejected_candidates": {
+            c["family"]: c["rejected_because"] for c in plan["candidates"] if not c["feasible"]
+        },
         "image_bounds": np.asarray(bounds).tolist(),
         "min_image_margin": float(np.min(bounds_margin(x.reshape(-1, 2), bounds))),
         "path_length_scaled": float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))),
@@ -58,11 +59,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=f"out/{NAME}", help="directory for figures and JSON")
     p.add_argument("--samples", type=int, default=200, help="samples per plan")
-    p.add_argument("--policy", choices=("margin", "paper"), default="margin",
-                   help="plan candidate choice")
-    p.add_argument("--distance-guess", type=float, default=None,
-                   help="guess of d_i [m]; only sets the plan duration t_f (through the speed "
-                        "bounds); default: each task's true d_i")
+    p.add_argument(
+        "--policy", choices=("margin", "paper"), default="margin", help="plan candidate choice"
+    )
+    p.add_argument(
+        "--distance-guess",
+        type=float,
+        default=None,
+        help="guess of d_i [m]; only sets the plan duration t_f (through the speed "
+        "bounds); default: each task's true d_i",
+    )
     return p
 
 
@@ -80,16 +86,22 @@ def main(argv: list[str] | None = None) -> int:
         plans.append(plan_task(suite, task, config, args.samples))
     (out / "plans.json").write_text(json.dumps({"plans": plans}))
     figures = save_plan_figures(suite, plans, out)
-    summary = {"example": NAME, "policy": args.policy, "distance_guess_m": args.distance_guess,
-               "plans": [plan_summary(suite, p) for p in plans],
-               "figures": [str(f) for f in figures]}
+    summary = {
+        "example": NAME,
+        "policy": args.policy,
+        "distance_guess_m": args.distance_guess,
+        "plans": [plan_summary(suite, p) for p in plans],
+        "figures": [str(f) for f in figures],
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     for s in summary["plans"]:
-        print(f"{s['name']}: variant '{s['variant']}' ({s['reason']}), t_f = "
-              f"{s['duration_s']:.2f} s, feasible {s['feasible_candidates']}, "
-              f"min image margin {1e3 * s['min_image_margin']:.2f} mm, scaled path length "
-              f"{s['path_length_scaled']:.2f} d_i"
-              + (f"; warnings {s['warnings']}" if s["warnings"] else ""))
+        print(
+            f"{s['name']}: variant '{s['variant']}' ({s['reason']}), t_f = "
+            f"{s['duration_s']:.2f} s, feasible {s['feasible_candidates']}, "
+            f"min image margin {1e3 * s['min_image_margin']:.2f} mm, scaled path length "
+            f"{s['path_length_scaled']:.2f} d_i"
+            + (f"; warnings {s['warnings']}" if s["warnings"] else "")
+        )
     for f in figures:
         print(f"figure {f}")
     print(f"summary {out / 'summary.json'}")

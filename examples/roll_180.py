@@ -47,10 +47,21 @@ from vsdrake.suites import builtin_suite
 
 NAME = "roll_180"
 METHODS = ("planned", "classical")
-METRIC_KEYS = ("status", "converged", "message", "final_position_error_m",
-               "final_rotation_error_deg", "max_distance_m", "left_image", "sim_time_s",
-               "time_to_converge_s", "plan_variant", "plan_duration_s",
-               "peak_linear_speed_mps", "peak_angular_speed_radps")
+METRIC_KEYS = (
+    "status",
+    "converged",
+    "message",
+    "final_position_error_m",
+    "final_rotation_error_deg",
+    "max_distance_m",
+    "left_image",
+    "sim_time_s",
+    "time_to_converge_s",
+    "plan_variant",
+    "plan_duration_s",
+    "peak_linear_speed_mps",
+    "peak_angular_speed_radps",
+)
 
 
 def _jsonable(x):
@@ -69,10 +80,14 @@ def run_both(args) -> dict:
     suite = builtin_suite("roll")
     scenario = scenario_from_task(suite, suite.task(NAME))
     config = ControllerConfig(gain=args.gain)
-    planned = simulate(build_planned_ibvs(scenario, config),
-                       RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time))
-    classical = simulate(build_classical_ibvs(scenario, config),
-                         RunOptions(on_leave_image="continue", max_time_s=args.classical_time))
+    planned = simulate(
+        build_planned_ibvs(scenario, config),
+        RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time),
+    )
+    classical = simulate(
+        build_classical_ibvs(scenario, config),
+        RunOptions(on_leave_image="continue", max_time_s=args.classical_time),
+    )
     return {"planned": planned, "classical": classical}
 
 
@@ -110,12 +125,21 @@ def save_figures(records: dict, out: Path) -> list[Path]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=f"out/{NAME}", help="directory for figures and summary.json")
-    p.add_argument("--classical-time", type=float, default=20.0,
-                   help="simulated time of the classical run [s]")
-    p.add_argument("--settle-time", type=float, default=RunOptions().settle_time_s,
-                   help="planned run: simulated time after the plan [s]")
-    p.add_argument("--max-time", type=float, default=None,
-                   help="planned run: hard limit of the simulated time [s]")
+    p.add_argument(
+        "--classical-time", type=float, default=20.0, help="simulated time of the classical run [s]"
+    )
+    p.add_argument(
+        "--settle-time",
+        type=float,
+        default=RunOptions().settle_time_s,
+        help="planned run: simulated time after the plan [s]",
+    )
+    p.add_argument(
+        "--max-time",
+        type=float,
+        default=None,
+        help="planned run: hard limit of the simulated time [s]",
+    )
     p.add_argument("--gain", type=float, default=ControllerConfig().gain, help="k [1/s]")
     return p
 
@@ -138,11 +162,13 @@ def main(argv: list[str] | None = None) -> int:
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
     for m in METHODS:
         s = summary[m]
-        print(f"{m}: {s['status']} after {s['sim_time_s']:.1f} s: final error "
-              f"{s['final_position_error_m']:.2e} m, {s['final_rotation_error_deg']:.2e} deg; "
-              f"distance to the target {s['initial_distance_m']:.2f} m -> "
-              f"max {s['max_distance_m']:.2f} m -> final {s['final_distance_m']:.2f} m; "
-              f"smallest rotation error {s['min_rotation_error_deg']:.1f} deg")
+        print(
+            f"{m}: {s['status']} after {s['sim_time_s']:.1f} s: final error "
+            f"{s['final_position_error_m']:.2e} m, {s['final_rotation_error_deg']:.2e} deg; "
+            f"distance to the target {s['initial_distance_m']:.2f} m -> "
+            f"max {s['max_distance_m']:.2f} m -> final {s['final_distance_m']:.2f} m; "
+            f"smallest rotation error {s['min_rotation_error_deg']:.1f} deg"
+        )
     for f in summary["figures"]:
         print(f"figure {f}")
     print(f"summary {out / 'summary.json'}")

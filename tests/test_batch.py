@@ -26,12 +26,22 @@ CALLS: list[str] = []  # names run by fake_task in this process (workers=0)
 def fake_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
     """A cheap deterministic task function, steered by ``task.extra`` (module level: picklable).
 
-    ``extra["sleep"]``: sleep this long first. ``extra["raise"]``: raise ValueError. ``extra["kill_once"]``: a marker path; kill the own
+    ``extra["flag"]``: a path that exists while the task sleeps ``extra["sleep"]`` seconds.
+    ``extra["wait_for"]``: wait (up to 1 s) for this path to exist. ``extra["raise"]``: raise
+    ValueError. ``extra["kill_once"]``: a marker path; kill the own
     worker process if the marker does not exist yet (creating it). ``extra["kill"]``: always
     kill the own worker process.
     """
     CALLS.append(task.name)
+    flag, wait_for = task.extra.get("flag"), task.extra.get("wait_for")
+    if flag:
+        Path(flag).touch()
     time.sleep(task.extra.get("sleep", 0.0))
+    if flag:
+        Path(flag).unlink()
+    deadline = time.monotonic() + 1.0
+    while wait_for and not os.path.exists(wait_for) and time.monotonic() < deadline:
+        time.sleep(0.01)
     if task.extra.get("raise"):
         raise ValueError(f"bad task {task.name}")
     marker = task.extra.get("kill_once")
@@ -41,15 +51,23 @@ def fake_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
         time.sleep(0.2)  # let the other tasks get in flight
         os.kill(os.getpid(), signal.SIGKILL)
     x = float(task.X_OC_initial[0, 3])
-    return {"name": task.name, "method": config.method, "status": "converged", "x": x,
-            "y": [x, 2.0 * x], "wall_time_s": 0.0}
+    return {
+        "name": task.name,
+        "method": config.method,
+        "status": "converged",
+        "x": x,
+        "y": [x, 2.0 * x],
+        "wall_time_s": 0.0,
+    }
 
 
 def fake_suite(n: int, **extras: dict) -> TaskSuite:
     """``n`` tasks ``t0..``; ``extras[name]`` becomes that task's ``extra``."""
     base = random_suite(n, 7)
-    tasks = tuple(Task(f"t{i}", t.X_OC_initial, t.X_OC_desired, extra=extras.get(f"t{i}", {}))
-                  for i, t in enumerate(base.tasks))
+    tasks = tuple(
+        Task(f"t{i}", t.X_OC_initial, t.X_OC_desired, extra=extras.get(f"t{i}", {}))
+        for i, t in enumerate(base.tasks)
+    )
     return TaskSuite(base.camera, base.points_O, tasks)
 
 
@@ -90,8 +108,9 @@ def test_same_results_serial_process_pool_and_dask(tmp_path):
     suite = random_suite(4, 11)
     r1 = run_suite(suite, SHORT, tmp_path / "w1.json", workers=1)
     r2 = run_suite(suite, SHORT, tmp_path / "w2.json", workers=2)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         rd = run_suite(suite, SHORT, tmp_path / "dask.json", scheduler=cluster.scheduler_address)
     assert [r["name"] for r in r1] == list(suite.names)
     assert all(r["status"] != "error" for r in r1), [r.get("message") for r in r1]
@@ -113,8 +132,7 @@ def test_stream_is_written_as_results_come(tmp_path):
     def on_result(done, total, result):
         seen.append((done, total, result["name"], len(lines(stream_path(out)))))
 
-    results = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task,
-                        on_result=on_result)
+    results = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task, on_result=on_result)
     assert seen == [(1, 3, "t0", 1), (2, 3, "t1", 2), (3, 3, "t2", 3)]
     assert [json.loads(s) for s in lines(stream_path(out))] == results
     assert json.loads(out.read_text()) == {"results": results}
@@ -128,8 +146,9 @@ def test_a_task_that_raises_is_recorded_and_the_others_finish(tmp_path):
     assert bad["message"] == "ValueError: bad task t1" and "executor_error" not in bad
     assert bad["converged"] is False and bad["method"] == "planned"
     assert 0.0 <= bad["task_rotation_deg"] <= 180.0 and bad["task_distance_ratio"] > 0.0
-    assert_same_results(results, run_suite(suite, RunConfig(), tmp_path / "s.json", workers=0,
-                                           task_fn=fake_task))
+    assert_same_results(
+        results, run_suite(suite, RunConfig(), tmp_path / "s.json", workers=0, task_fn=fake_task)
+    )
 
 
 def test_a_killed_worker_is_replaced_and_its_tasks_resubmitted(tmp_path):
@@ -138,14 +157,17 @@ def test_a_killed_worker_is_replaced_and_its_tasks_resubmitted(tmp_path):
     results = run_suite(suite, RunConfig(), tmp_path / "r.json", workers=2, task_fn=fake_task)
     assert marker.exists()
     assert [r["status"] for r in results] == ["converged"] * 6
-    assert_same_results(results, run_suite(fake_suite(6), RunConfig(), tmp_path / "s.json",
-                                           workers=0, task_fn=fake_task))
+    assert_same_results(
+        results,
+        run_suite(fake_suite(6), RunConfig(), tmp_path / "s.json", workers=0, task_fn=fake_task),
+    )
 
 
 def test_a_task_killing_its_worker_twice_is_the_only_error(tmp_path):
-    """t0 is in flight when t1 kills its worker: both are resubmitted, each alone, so only
-    t1 (which kills its worker again) is recorded as an error."""
-    suite = fake_suite(5, t0={"sleep": 1.5}, t1={"kill": True})
+    """t1 kills its worker while t0 runs: both are resubmitted, each alone, so only t1
+    (which kills its worker again) is recorded as an error."""
+    flag = str(tmp_path / "t0_running")
+    suite = fake_suite(5, t0={"flag": flag, "sleep": 1.0}, t1={"kill": True, "wait_for": flag})
     results = run_suite(suite, RunConfig(), tmp_path / "r.json", workers=2, task_fn=fake_task)
     assert [r["status"] for r in results] == ["converged", "error"] + ["converged"] * 3
     assert results[1]["executor_error"] is True
@@ -213,8 +235,20 @@ def _is_pool_worker(pid: int) -> bool:
 
 
 def _start_run(tasks: Path, out: Path, *extra: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "vsdrake.cli", "run", "--tasks", str(tasks), "--out", str(out),
-           "--workers", "2", "-q", *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "vsdrake.cli",
+        "run",
+        "--tasks",
+        str(tasks),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "-q",
+        *extra,
+    ]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

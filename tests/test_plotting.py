@@ -19,7 +19,9 @@ BOUNDS = np.array([[-0.005, 0.005], [-0.005, 0.005]])
 POINTS_O = square_target(0.4)
 
 
-def make_record(method="planned", X_WO=None, plan_path=True, t_f=1.0) -> SimulationRecord:
+def make_record(
+    method="planned", X_WO=None, plan_path=True, t_f=1.0, plan_duration=None
+) -> SimulationRecord:
     """Camera rolling by 90 deg while moving from 2 m to 1 m in front of the target."""
     X_WO = np.eye(4) if X_WO is None else X_WO
     t = np.linspace(0.0, 1.5, S)
@@ -28,22 +30,37 @@ def make_record(method="planned", X_WO=None, plan_path=True, t_f=1.0) -> Simulat
     features = np.array([project(K_PAPER, points_in_camera(X, POINTS_O)).ravel() for X in X_OC])
     depth = np.array([points_in_camera(X, POINTS_O)[:, 2] for X in X_OC])
     rng = np.random.default_rng(0)
-    V = np.column_stack([np.zeros((S, 2)), -np.gradient(0.5 * np.pi * s, t), np.zeros((S, 2)),
-                         np.gradient(s, t)])
+    V = np.column_stack(
+        [np.zeros((S, 2)), -np.gradient(0.5 * np.pi * s, t), np.zeros((S, 2)), np.gradient(s, t)]
+    )
     info = {
-        "name": "synthetic", "method": method, "K_true": K_PAPER.tolist(),
-        "image_bounds": BOUNDS.tolist(), "points_O": POINTS_O.tolist(), "X_WO": X_WO.tolist(),
-        "X_OC_desired": X_OC[-1].tolist(), "X_WC_initial": (X_WO @ X_OC[0]).tolist(),
-        "p_desired": features[-1].reshape(N, 2).tolist(), "plan_duration_s": t_f,
+        "name": "synthetic",
+        "method": method,
+        "K_true": K_PAPER.tolist(),
+        "image_bounds": BOUNDS.tolist(),
+        "points_O": POINTS_O.tolist(),
+        "X_WO": X_WO.tolist(),
+        "X_OC_desired": X_OC[-1].tolist(),
+        "X_WC_initial": (X_WO @ X_OC[0]).tolist(),
+        "p_desired": features[-1].reshape(N, 2).tolist(),
         "depth_mode": "plane",
+        "plan_duration_s": t_f if plan_duration is None else plan_duration,
         "plan_path_O": [X[:3, 3].tolist() for X in X_OC] if plan_path else None,
     }
     return SimulationRecord(
-        t=t, features=features, depth=depth, visible=np.ones((S, N)),
+        t=t,
+        features=features,
+        depth=depth,
+        visible=np.ones((S, N)),
         features_desired=features + 1e-5 * rng.standard_normal(features.shape),
-        features_desired_dot=np.zeros_like(features), plan_phase=s[:, None], V_WC_C=V,
-        time_scale=np.ones((S, 1)), depth_estimate=depth * 1.1,
-        X_WC_vector=np.array([pose_vector_from_matrix(X_WO @ X) for X in X_OC]), info=info)
+        features_desired_dot=np.zeros_like(features),
+        plan_phase=s[:, None],
+        V_WC_C=V,
+        time_scale=np.ones((S, 1)),
+        depth_estimate=depth * 1.1,
+        X_WC_vector=np.array([pose_vector_from_matrix(X_WO @ X) for X in X_OC]),
+        info=info,
+    )
 
 
 @pytest.fixture
@@ -75,7 +92,7 @@ def test_velocity_plots_draw_three_components(ax):
 
 
 def test_plan_end_marker_omitted_without_plan(ax):
-    rec = make_record(t_f=0.0)
+    rec = make_record(plan_duration=0.0)
     vp.plot_linear_velocity(ax, rec)
     assert len(ax.lines) == 3
 
@@ -175,11 +192,17 @@ def _plan(name="paper_sim1", samples=20):
     s = np.linspace(0.0, 1.0, samples)
     base = np.array([[0.001, 0.001], [-0.001, 0.001], [-0.001, -0.001], [0.001, -0.001]])
     feats = base[None] * (1.0 + s)[:, None, None]
-    return {"name": name, "variant": "screw", "duration_s": 2.0, "warnings": [],
-            "t": (2.0 * s).tolist(), "features_desired": feats.tolist(),
-            "p_d_scaled": np.column_stack([s, 0 * s, -s]).tolist(),
-            "R_d": np.repeat(np.eye(3)[None], samples, axis=0).tolist(),
-            "n_i": [0.0, 0.0, 1.0]}
+    return {
+        "name": name,
+        "variant": "screw",
+        "duration_s": 2.0,
+        "warnings": [],
+        "t": (2.0 * s).tolist(),
+        "features_desired": feats.tolist(),
+        "p_d_scaled": np.column_stack([s, 0 * s, -s]).tolist(),
+        "R_d": np.repeat(np.eye(3)[None], samples, axis=0).tolist(),
+        "n_i": [0.0, 0.0, 1.0],
+    }
 
 
 def test_plan_plots(ax, ax3d):
@@ -193,15 +216,19 @@ def test_plan_plots(ax, ax3d):
 
 def test_save_run_figures(tmp_path):
     paths = vp.save_run_figures(make_record(), tmp_path / "figs")
-    assert [p.name for p in paths] == [f"synthetic_planned_{k}.png"
-                                       for k in ("views", "velocities", "errors", "paths")]
+    assert [p.name for p in paths] == [
+        f"synthetic_planned_{k}.png" for k in ("views", "velocities", "errors", "paths")
+    ]
     assert all(p.stat().st_size > 5000 for p in paths)
 
 
 def test_save_plan_figures_skips_failed_plans(tmp_path):
     suite = builtin_suite("paper")
-    plans = [_plan(), {"name": "paper_sim2", "error": "no plan", "warnings": ["no plan"]},
-             _plan("not_in_suite")]
+    plans = [
+        _plan(),
+        {"name": "paper_sim2", "error": "no plan", "warnings": ["no plan"]},
+        _plan("not_in_suite"),
+    ]
     paths = vp.save_plan_figures(suite, plans, tmp_path)
     assert [p.name for p in paths] == ["paper_sim1_plan.png", "not_in_suite_plan.png"]
     assert all(p.stat().st_size > 5000 for p in paths)

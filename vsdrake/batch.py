@@ -118,10 +118,17 @@ def _jsonable(x):
     raise TypeError(f"not JSON-serialisable: {type(x).__name__}")
 
 
-def _error_result(suite: TaskSuite, task: Task, config: RunConfig, message: str,
-                  executor_error: bool) -> dict:
-    r = {"name": task.name, "method": config.method, "status": "error", "message": message,
-         "converged": False, "wall_time_s": math.nan}
+def _error_result(
+    suite: TaskSuite, task: Task, config: RunConfig, message: str, executor_error: bool
+) -> dict:
+    r = {
+        "name": task.name,
+        "method": config.method,
+        "status": "error",
+        "message": message,
+        "converged": False,
+        "wall_time_s": math.nan,
+    }
     if executor_error:
         r["executor_error"] = True
     r.update(task_geometry(task.X_OC_initial, task.X_OC_desired, suite.points_O))
@@ -176,8 +183,14 @@ def _dask_executor(address: str) -> Iterator[tuple[Executor, int]]:
 class _Sink:
     """The results known so far: appends each new one to the stream (one flushed line)."""
 
-    def __init__(self, stream: Path, known: dict[str, dict], total: int, append: bool,
-                 on_result: ResultCallback | None):
+    def __init__(
+        self,
+        stream: Path,
+        known: dict[str, dict],
+        total: int,
+        append: bool,
+        on_result: ResultCallback | None,
+    ):
         self.stream, self.known, self.total, self.on_result = stream, known, total, on_result
         self.append, self.file = append, None
 
@@ -205,9 +218,16 @@ class _Sink:
             self.on_result(len(self.known), self.total, self.known[result["name"]])
 
 
-def _schedule(suite: TaskSuite, todo: list[int], config: RunConfig, task_fn: TaskFn,
-              sink: _Sink, new_executor: Callable[[], Executor] | None, executor: Executor,
-              slots: int) -> None:
+def _schedule(
+    suite: TaskSuite,
+    todo: list[int],
+    config: RunConfig,
+    task_fn: TaskFn,
+    sink: _Sink,
+    new_executor: Callable[[], Executor] | None,
+    executor: Executor,
+    slots: int,
+) -> None:
     """Run tasks ``todo`` (indices) on ``executor``, at most ``slots`` in flight, recording
     every outcome in ``sink``; replaces a broken process pool (if ``new_executor``)."""
     pending, in_flight = deque(todo), {}
@@ -259,9 +279,11 @@ def _schedule(suite: TaskSuite, todo: list[int], config: RunConfig, task_fn: Tas
             for i in sorted(broken, reverse=True):
                 deaths[i] = deaths.get(i, 0) + 1
                 if deaths[i] >= 2 or new_executor is None:
-                    msg = ("executor failed: a worker process died while this task was "
-                           f"running ({deaths[i]} time(s); BrokenProcessPool): killed, "
-                           "crashed or out of memory")
+                    msg = (
+                        "executor failed: a worker process died while this task was "
+                        f"running ({deaths[i]} time(s); BrokenProcessPool): killed, "
+                        "crashed or out of memory"
+                    )
                     log.warning("task %s: %s", tasks[i].name, msg)
                     sink.add(_error_result(suite, tasks[i], config, msg, True))
                 else:
@@ -272,8 +294,9 @@ def _schedule(suite: TaskSuite, todo: list[int], config: RunConfig, task_fn: Tas
                     msg = "executor failed: the process pool broke (BrokenProcessPool)"
                     sink.add(_error_result(suite, tasks[i], config, msg, True))
                 return
-            log.warning("a worker process died; resubmitting %d task(s) on a fresh pool, "
-                        "each alone", retry)
+            log.warning(
+                "a worker process died; resubmitting %d task(s) on a fresh pool, each alone", retry
+            )
             executor.shutdown(wait=False, cancel_futures=True)
             executor = new_executor()
     finally:
@@ -281,10 +304,19 @@ def _schedule(suite: TaskSuite, todo: list[int], config: RunConfig, task_fn: Tas
             executor.shutdown(wait=not in_flight, cancel_futures=True)
 
 
-def run_suite(suite: TaskSuite, config: RunConfig, out: str | os.PathLike, *, workers: int = 1,
-              scheduler: str | None = None, resume: bool = False,
-              executor: Executor | None = None, max_in_flight: int | None = None,
-              task_fn: TaskFn = run_task, on_result: ResultCallback | None = None) -> list[dict]:
+def run_suite(
+    suite: TaskSuite,
+    config: RunConfig,
+    out: str | os.PathLike,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    executor: Executor | None = None,
+    max_in_flight: int | None = None,
+    task_fn: TaskFn = run_task,
+    on_result: ResultCallback | None = None,
+) -> list[dict]:
     """Run every task of ``suite``; write ``OUT.jsonl`` as results come and ``OUT`` at the end.
 
     Parameters
@@ -324,8 +356,10 @@ def run_suite(suite: TaskSuite, config: RunConfig, out: str | os.PathLike, *, wo
     if resume:
         for name, entry in read_stream(stream).items():
             if entry.get("method", config.method) != config.method:
-                raise ValueError(f"{stream}: holds {entry.get('method')!r} results (task "
-                                 f"{name!r}), not {config.method!r}; use another --out")
+                raise ValueError(
+                    f"{stream}: holds {entry.get('method')!r} results (task "
+                    f"{name!r}), not {config.method!r}; use another --out"
+                )
             if name not in names:
                 log.warning("%s: ignoring result of task %r, not in the suite", stream, name)
             elif not entry.get("executor_error"):

@@ -10,13 +10,13 @@ state: PNGs are written by the Agg canvas).
 Units: time [s], linear velocity [m/s], angular velocity [rad/s], depth [m]. Image coordinates
 are those K defines; metric ones (the paper's ``K = diag(f, f, 1)``, detected as ``f < 1``) are
 drawn in mm, pixel ones in px. Image plots have equal aspect, the image bounds drawn as a grey
-rectangle and ``v`` pointing down, as in the camera image.
+rectangle and ``v`` pointing down, as in the camera image. The 3D helpers live in
+:mod:`vsdrake.plotting3d` and are re-exported here.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +24,16 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from .analysis import SimulationRecord
-from .math.projection import normalize
 from .math.se3 import invert_pose, pose_matrix_from_vector, rotation_angle_between
+from .plotting3d import (
+    _AXES,
+    _colour,
+    _get,
+    camera_positions_O,
+    plot_camera_path_3d,
+    plot_plan_path_3d,
+    scaled_target_points,
+)
 
 __all__ = [
     "DPI",
@@ -53,11 +61,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 DPI = 110
-_AXES = ("x", "y", "z")
-
-
-def _colour(j: int) -> str:
-    return f"C{j % 10}"
 
 
 def image_units(K) -> tuple[float, str]:
@@ -74,17 +77,6 @@ def _points(features: np.ndarray) -> np.ndarray:
     """(S, 2N) or (S, N, 2) -> (S, N, 2)."""
     f = np.asarray(features, dtype=float)
     return f.reshape(f.shape[0], -1, 2) if f.ndim == 2 else f
-
-
-def _get(obj, key):
-    return obj[key] if isinstance(obj, Mapping) else getattr(obj, key)
-
-
-def camera_positions_O(record: SimulationRecord) -> np.ndarray:
-    """(S, 3) true camera centre in the object frame at every logged frame [m]."""
-    X_OW = invert_pose(record.X_WO)
-    p_W = np.asarray(record.X_WC_vector, dtype=float)[:, 4:7]
-    return p_W @ X_OW[:3, :3].T + X_OW[:3, 3]
 
 
 def camera_distance(record: SimulationRecord) -> np.ndarray:
@@ -125,14 +117,21 @@ def _image_axes(ax, unit: str, title: str | None) -> None:
 def plot_image_bounds(ax, image_bounds, scale: float = 1.0) -> Rectangle:
     """Draw ``[[u_min, u_max], [v_min, v_max]]`` as a grey rectangle (a patch, not a line)."""
     (u0, u1), (v0, v1) = np.asarray(image_bounds, dtype=float) * scale
-    rect = Rectangle((u0, v0), u1 - u0, v1 - v0, fill=False, ec="0.4", lw=1.5,
-                     label="image bounds")
+    rect = Rectangle((u0, v0), u1 - u0, v1 - v0, fill=False, ec="0.4", lw=1.5, label="image bounds")
     ax.add_patch(rect)
     return rect
 
 
-def plot_view(ax, points, image_bounds=None, *, K=None, title: str | None = None,
-              marker: str = "o", label: str | None = None) -> list:
+def plot_view(
+    ax,
+    points,
+    image_bounds=None,
+    *,
+    K=None,
+    title: str | None = None,
+    marker: str = "o",
+    label: str | None = None,
+) -> list:
     """One view of the target: its (N, 2) image points, joined as a closed polygon, numbered.
 
     Returns the polygon line. ``K`` only chooses the units (see :func:`image_units`).
@@ -143,16 +142,23 @@ def plot_view(ax, points, image_bounds=None, *, K=None, title: str | None = None
     (line,) = ax.plot(closed[:, 0], closed[:, 1], "-", color="0.3", lw=1.0, label=label)
     for j, (u, v) in enumerate(p):
         ax.scatter([u], [v], color=_colour(j), marker=marker, s=40, zorder=3)
-        ax.annotate(str(j + 1), (u, v), textcoords="offset points", xytext=(5, 5),
-                    fontsize="small", color=_colour(j))
+        ax.annotate(
+            str(j + 1),
+            (u, v),
+            textcoords="offset points",
+            xytext=(5, 5),
+            fontsize="small",
+            color=_colour(j),
+        )
     if image_bounds is not None:
         plot_image_bounds(ax, image_bounds, scale)
     _image_axes(ax, unit, title)
     return [line]
 
 
-def plot_record_view(ax, record: SimulationRecord, which: str = "initial",
-                     title: str | None = None) -> list:
+def plot_record_view(
+    ax, record: SimulationRecord, which: str = "initial", title: str | None = None
+) -> list:
     """The initial (first logged frame) or desired (``info["p_desired"]``) view of a run."""
     if which == "initial":
         points = _points(record.features)[0]
@@ -160,12 +166,18 @@ def plot_record_view(ax, record: SimulationRecord, which: str = "initial",
         points = np.asarray(record.info["p_desired"], dtype=float)
     else:
         raise ValueError(f"which must be 'initial' or 'desired', got {which!r}")
-    return plot_view(ax, points, record.info.get("image_bounds"), K=record.info["K_true"],
-                     title=title or f"{which} view")
+    return plot_view(
+        ax,
+        points,
+        record.info.get("image_bounds"),
+        K=record.info["K_true"],
+        title=title or f"{which} view",
+    )
 
 
-def plot_image_trajectories(ax, record: SimulationRecord, *, show_plan: bool | None = None,
-                            title: str | None = None) -> list:
+def plot_image_trajectories(
+    ax, record: SimulationRecord, *, show_plan: bool | None = None, title: str | None = None
+) -> list:
     """Real (solid) and, for planned runs, planned (dashed) image paths of every point.
 
     ``show_plan=None`` draws the plan when ``info["method"] == "planned"``. Frames where a
@@ -181,16 +193,43 @@ def plot_image_trajectories(ax, record: SimulationRecord, *, show_plan: bool | N
         show_plan = record.info.get("method") == "planned"
     lines = []
     for j in range(x.shape[1]):
-        lines += ax.plot(x[:, j, 0], x[:, j, 1], "-", color=_colour(j), lw=2.5, alpha=0.8,
-                         label="real" if j == 0 else None)
+        lines += ax.plot(
+            x[:, j, 0],
+            x[:, j, 1],
+            "-",
+            color=_colour(j),
+            lw=2.5,
+            alpha=0.8,
+            label="real" if j == 0 else None,
+        )
     if show_plan:
         for j in range(x.shape[1]):
-            lines += ax.plot(xd[:, j, 0], xd[:, j, 1], "--", color="k", lw=0.8,
-                             label="planned" if j == 0 else None)
-    ax.scatter(x[0, :, 0], x[0, :, 1], c=[_colour(j) for j in range(x.shape[1])], marker="o",
-               s=30, zorder=3, label="initial")
-    ax.scatter(p_des[:, 0], p_des[:, 1], c=[_colour(j) for j in range(len(p_des))], marker="x",
-               s=50, zorder=3, label="desired")
+            lines += ax.plot(
+                xd[:, j, 0],
+                xd[:, j, 1],
+                "--",
+                color="k",
+                lw=0.8,
+                label="planned" if j == 0 else None,
+            )
+    ax.scatter(
+        x[0, :, 0],
+        x[0, :, 1],
+        c=[_colour(j) for j in range(x.shape[1])],
+        marker="o",
+        s=30,
+        zorder=3,
+        label="initial",
+    )
+    ax.scatter(
+        p_des[:, 0],
+        p_des[:, 1],
+        c=[_colour(j) for j in range(len(p_des))],
+        marker="x",
+        s=50,
+        zorder=3,
+        label="desired",
+    )
     if record.info.get("image_bounds") is not None:
         plot_image_bounds(ax, record.info["image_bounds"], scale)
     _image_axes(ax, unit, title)
@@ -201,8 +240,9 @@ def plot_image_trajectories(ax, record: SimulationRecord, *, show_plan: bool | N
 # --------------------------------------------------------------------------- time plots
 
 
-def plot_linear_velocity(ax, record: SimulationRecord, title: str | None = None,
-                         mark_plan_end: bool = True) -> list:
+def plot_linear_velocity(
+    ax, record: SimulationRecord, title: str | None = None, mark_plan_end: bool = True
+) -> list:
     """``v`` (camera frame) vs time [m/s]: 3 lines."""
     V = np.asarray(record.V_WC_C, dtype=float)
     lines = [ax.plot(record.t, V[:, 3 + i], label=f"$v_{a}$")[0] for i, a in enumerate(_AXES)]
@@ -212,8 +252,9 @@ def plot_linear_velocity(ax, record: SimulationRecord, title: str | None = None,
     return lines
 
 
-def plot_angular_velocity(ax, record: SimulationRecord, title: str | None = None,
-                          mark_plan_end: bool = True) -> list:
+def plot_angular_velocity(
+    ax, record: SimulationRecord, title: str | None = None, mark_plan_end: bool = True
+) -> list:
     """``omega`` (camera frame) vs time [rad/s]: 3 lines."""
     V = np.asarray(record.V_WC_C, dtype=float)
     lines = [ax.plot(record.t, V[:, i], label=rf"$\omega_{a}$")[0] for i, a in enumerate(_AXES)]
@@ -223,8 +264,9 @@ def plot_angular_velocity(ax, record: SimulationRecord, title: str | None = None
     return lines
 
 
-def plot_image_errors(ax, record: SimulationRecord, title: str | None = None,
-                      mark_plan_end: bool = True) -> list:
+def plot_image_errors(
+    ax, record: SimulationRecord, title: str | None = None, mark_plan_end: bool = True
+) -> list:
     """Components of ``x_d - x`` vs time: 2N lines (u solid, v dashed, colour = point)."""
     scale, unit = _record_units(record)
     e = (_points(record.features_desired) - _points(record.features)) * scale
@@ -238,23 +280,28 @@ def plot_image_errors(ax, record: SimulationRecord, title: str | None = None,
     return lines
 
 
-def plot_depth_errors(ax, record: SimulationRecord, title: str | None = None,
-                      mark_plan_end: bool = True) -> list:
+def plot_depth_errors(
+    ax, record: SimulationRecord, title: str | None = None, mark_plan_end: bool = True
+) -> list:
     """``depth_estimate - depth`` of every point vs time [m]: N lines."""
     e = np.asarray(record.depth_estimate, dtype=float) - np.asarray(record.depth, dtype=float)
-    lines = [ax.plot(record.t, e[:, j], color=_colour(j), label=f"point {j + 1}")[0]
-             for j in range(e.shape[1])]
+    lines = [
+        ax.plot(record.t, e[:, j], color=_colour(j), label=f"point {j + 1}")[0]
+        for j in range(e.shape[1])
+    ]
     if mark_plan_end:
         _mark_plan_end(ax, record)
     _time_axes(ax, r"depth error $\hat Z - Z$ [m]", title)
     return lines
 
 
-def plot_camera_distance(ax, record: SimulationRecord, label: str | None = None,
-                         title: str | None = None, **kw) -> list:
+def plot_camera_distance(
+    ax, record: SimulationRecord, label: str | None = None, title: str | None = None, **kw
+) -> list:
     """Distance from the camera centre to the target centroid vs time [m]: 1 line."""
-    line = ax.plot(record.t, camera_distance(record), label=label or record.info.get("method"),
-                   **kw)
+    line = ax.plot(
+        record.t, camera_distance(record), label=label or record.info.get("method"), **kw
+    )
     _time_axes(ax, "camera to target distance [m]", title)
     return line
 
@@ -263,118 +310,44 @@ def rotation_error_deg(record: SimulationRecord) -> np.ndarray:
     """(S,) angle [deg] between the true camera orientation and the desired one."""
     R_OW = invert_pose(record.X_WO)[:3, :3]
     R_des = np.asarray(record.info["X_OC_desired"], dtype=float)[:3, :3]
-    return np.array([np.rad2deg(rotation_angle_between(R_OW @ pose_matrix_from_vector(x)[:3, :3],
-                                                       R_des))
-                     for x in np.asarray(record.X_WC_vector, dtype=float)])
+    return np.array(
+        [
+            np.rad2deg(rotation_angle_between(R_OW @ pose_matrix_from_vector(x)[:3, :3], R_des))
+            for x in np.asarray(record.X_WC_vector, dtype=float)
+        ]
+    )
 
 
-def plot_rotation_error(ax, record: SimulationRecord, label: str | None = None,
-                        title: str | None = None, **kw) -> list:
+def plot_rotation_error(
+    ax, record: SimulationRecord, label: str | None = None, title: str | None = None, **kw
+) -> list:
     """Angle between the camera orientation and the desired one vs time [deg]: 1 line."""
-    line = ax.plot(record.t, rotation_error_deg(record),
-                   label=label or record.info.get("method"), **kw)
+    line = ax.plot(
+        record.t, rotation_error_deg(record), label=label or record.info.get("method"), **kw
+    )
     _time_axes(ax, "rotation error to the desired pose [deg]", title)
     return line
-
-
-# --------------------------------------------------------------------------- 3D plots
-
-
-def _label_3d(ax, frame: str, title: str | None) -> None:
-    for a in _AXES:
-        getattr(ax, f"set_{a}label")(f"{a}$_{frame}$ [m]")
-    ax.set_aspect("equal")
-    if title:
-        ax.set_title(title)
-    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3)
-
-
-def _optical_axes(ax, p: np.ndarray, z: np.ndarray, length: float, colour: str) -> None:
-    ax.quiver(p[:, 0], p[:, 1], p[:, 2], z[:, 0], z[:, 1], z[:, 2], length=length, color=colour,
-              arrow_length_ratio=0.25, lw=1.2)
-
-
-def _target_polygon(ax, P: np.ndarray, label: str = "target") -> list:
-    closed = np.vstack([P, P[:1]])
-    line = ax.plot(closed[:, 0], closed[:, 1], closed[:, 2], "-", color="k", lw=2.0, label=label)
-    ax.scatter(P[:, 0], P[:, 1], P[:, 2], c=[_colour(j) for j in range(len(P))], s=20)
-    return line
-
-
-def plot_camera_path_3d(ax, record: SimulationRecord, title: str | None = None) -> list:
-    """Real camera path (solid), the reference path ``info["plan_path_O"]`` at the true scale
-    (dashed, when present) and the target, in the object frame; optical axes (arrows) at the
-    start and at the desired pose. Returns [real, reference?, target] lines."""
-    p = camera_positions_O(record)
-    P = np.asarray(record.info["points_O"], dtype=float)
-    X_des = np.asarray(record.info["X_OC_desired"], dtype=float)
-    lines = ax.plot(p[:, 0], p[:, 1], p[:, 2], "-", color="C0", lw=1.8, label="real")
-    ref = record.info.get("plan_path_O")
-    if ref is not None:
-        r = np.asarray(ref, dtype=float)
-        lines += ax.plot(r[:, 0], r[:, 1], r[:, 2], "--", color="C3", lw=1.2,
-                         label="reference (true scale)")
-    lines += _target_polygon(ax, P)
-    ax.scatter(*p[0], color="C0", marker="o", s=30, label="start")
-    ax.scatter(*X_des[:3, 3], color="C2", marker="*", s=80, label="desired")
-    X0 = invert_pose(record.X_WO) @ pose_matrix_from_vector(record.X_WC_vector[0])
-    length = 0.25 * max(np.ptp(np.vstack([p, P]), axis=0).max(), 1e-9)
-    _optical_axes(ax, np.array([X0[:3, 3], X_des[:3, 3]]),
-                  np.array([X0[:3, 2], X_des[:3, 2]]), length, "0.3")
-    _label_3d(ax, "O", title)
-    return lines
 
 
 # --------------------------------------------------------------------------- plans
 
 
-def plot_plan_image_paths(ax, plan, image_bounds=None, *, K=None,
-                          title: str | None = None) -> list:
+def plot_plan_image_paths(ax, plan, image_bounds=None, *, K=None, title: str | None = None) -> list:
     """Planned image paths of every point (``features_desired``, (S, N, 2) or (S, 2N)) from a
     ``vsdrake plan`` entry or :class:`~vsdrake.math.planning.PlanSamples`: N lines."""
     scale, unit = image_units(K) if K is not None else (1.0, "image units")
     xd = _points(_get(plan, "features_desired")) * scale
     lines = []
     for j in range(xd.shape[1]):
-        lines += ax.plot(xd[:, j, 0], xd[:, j, 1], "-", color=_colour(j), lw=1.5,
-                         label=f"point {j + 1}")
+        lines += ax.plot(
+            xd[:, j, 0], xd[:, j, 1], "-", color=_colour(j), lw=1.5, label=f"point {j + 1}"
+        )
     ax.scatter(xd[0, :, 0], xd[0, :, 1], c="k", marker="o", s=20, zorder=3, label="initial")
     ax.scatter(xd[-1, :, 0], xd[-1, :, 1], c="k", marker="x", s=40, zorder=3, label="desired")
     if image_bounds is not None:
         plot_image_bounds(ax, image_bounds, scale)
     _image_axes(ax, unit, title)
     ax.legend(fontsize="small", loc="best")
-    return lines
-
-
-def scaled_target_points(K, p_initial, n_i) -> np.ndarray:
-    """(N, 3) target points in the initial camera frame over ``d_i``: ``m / (n_i . m)`` with
-    ``m = K^-1 [p; 1]`` (from the initial image and the plane normal only)."""
-    m = normalize(np.asarray(K, dtype=float), np.asarray(p_initial, dtype=float).reshape(-1, 2))
-    m = np.column_stack([m, np.ones(len(m))])
-    return m / (m @ np.asarray(n_i, dtype=float))[:, None]
-
-
-def plot_plan_path_3d(ax, plan, target_scaled=None, title: str | None = None) -> list:
-    """The scaled reference camera path ``p_d_scaled`` in the initial camera frame F_i (units
-    of ``d_i``), optical axes at its ends, and the scaled target when given (N, 3).
-    Returns [path, target?] lines."""
-    p = np.asarray(_get(plan, "p_d_scaled"), dtype=float)
-    R = np.asarray(_get(plan, "R_d"), dtype=float)
-    lines = ax.plot(p[:, 0], p[:, 1], p[:, 2], "-", color="C3", lw=1.8, label="reference path")
-    ax.scatter(*p[0], color="C0", marker="o", s=30, label="initial camera")
-    ax.scatter(*p[-1], color="C2", marker="*", s=80, label="desired camera")
-    pts = p if target_scaled is None else np.vstack([p, target_scaled])
-    if target_scaled is not None:
-        lines += _target_polygon(ax, np.asarray(target_scaled, dtype=float), "target (scaled)")
-    length = 0.25 * max(np.ptp(pts, axis=0).max(), 1e-9)
-    _optical_axes(ax, p[[0, -1]], R[[0, -1], :, 2], length, "0.3")
-    for a in _AXES:
-        getattr(ax, f"set_{a}label")(f"{a}$_i$ / $d_i$")
-    ax.set_aspect("equal")
-    if title:
-        ax.set_title(title)
-    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3)
     return lines
 
 
@@ -460,7 +433,9 @@ def save_plan_figures(suite, plans, directory: str | Path) -> list[Path]:
         plot_plan_image_paths(a, plan, bounds, K=K, title="c) planned image paths")
         plot_plan_path_3d(b, plan, target, "d) scaled reference path (initial camera frame)")
         dur = plan.get("duration_s")
-        fig.suptitle(f"{name}: plan '{plan.get('variant', '')}'"
-                     + (f", $t_f$ = {dur:.2f} s" if dur is not None else ""))
+        fig.suptitle(
+            f"{name}: plan '{plan.get('variant', '')}'"
+            + (f", $t_f$ = {dur:.2f} s" if dur is not None else "")
+        )
         out.append(_save(fig, directory / f"{name}_plan.png"))
     return out

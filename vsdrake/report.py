@@ -108,8 +108,15 @@ def _bins(values: np.ndarray, ok: np.ndarray, edges: Sequence[float]) -> list[di
         last = k == len(edges) - 2
         sel = (values >= lo) & ((values <= hi) if last else (values < hi))
         n, n_ok = int(sel.sum()), int(ok[sel].sum())
-        rows.append({"lo": float(lo), "hi": float(hi), "n": n, "converged": n_ok,
-                     "success_rate": n_ok / n if n else None})
+        rows.append(
+            {
+                "lo": float(lo),
+                "hi": float(hi),
+                "n": n,
+                "converged": n_ok,
+                "success_rate": n_ok / n if n else None,
+            }
+        )
     return rows
 
 
@@ -117,12 +124,19 @@ def _stats(x: list[float]) -> dict:
     if not x:
         return {"n": 0, "median": None, "p90": None, "max": None}
     a = np.asarray(x, dtype=float)
-    return {"n": int(a.size), "median": float(np.median(a)), "p90": float(np.percentile(a, 90)),
-            "max": float(a.max())}
+    return {
+        "n": int(a.size),
+        "median": float(np.median(a)),
+        "p90": float(np.percentile(a, 90)),
+        "max": float(a.max()),
+    }
 
 
-def summarize(results: Sequence[dict], rotation_bins: Sequence[float] = ROTATION_BINS_DEG,
-              distance_bins: Sequence[float] = DISTANCE_RATIO_BINS) -> dict:
+def summarize(
+    results: Sequence[dict],
+    rotation_bins: Sequence[float] = ROTATION_BINS_DEG,
+    distance_bins: Sequence[float] = DISTANCE_RATIO_BINS,
+) -> dict:
     """Per-method summary (see the module docstring): ``{"methods": {method: {...}}}``.
 
     Bin edges must increase; values outside them are counted in no bin.
@@ -130,8 +144,11 @@ def summarize(results: Sequence[dict], rotation_bins: Sequence[float] = ROTATION
     for edges in (rotation_bins, distance_bins):
         if len(edges) < 2 or np.any(np.diff(edges) <= 0.0):
             raise ValueError(f"bin edges must be >= 2 increasing values, got {list(edges)}")
-    out: dict = {"methods": {}, "rotation_bins_deg": [float(e) for e in rotation_bins],
-                 "distance_ratio_bins": [float(e) for e in distance_bins]}
+    out: dict = {
+        "methods": {},
+        "rotation_bins_deg": [float(e) for e in rotation_bins],
+        "distance_ratio_bins": [float(e) for e in distance_bins],
+    }
     for method in _methods(results):
         rs = [r for r in results if str(r.get("method", "?")) == method]
         ok = np.array([r["status"] == "converged" for r in rs], dtype=bool)
@@ -139,8 +156,11 @@ def summarize(results: Sequence[dict], rotation_bins: Sequence[float] = ROTATION
         extra = sorted(set(statuses) - set(STATUSES))
         geo = np.array([[r.get(k, math.nan) for k in _GEOMETRY] for r in rs], dtype=float)
         geo = np.where(np.isfinite(geo), geo, math.nan)
-        times = [r["time_to_converge_s"] for r in rs
-                 if r["status"] == "converged" and r.get("time_to_converge_s") is not None]
+        times = [
+            r["time_to_converge_s"]
+            for r in rs
+            if r["status"] == "converged" and r.get("time_to_converge_s") is not None
+        ]
         out["methods"][method] = {
             "tasks": len(rs),
             "converged": int(ok.sum()),
@@ -178,33 +198,58 @@ def markdown_report(summary: dict, sources: Sequence[str] = ()) -> str:
     lines = ["# vsdrake results", ""]
     if sources:
         lines += ["Results: " + ", ".join(f"`{s}`" for s in sources), ""]
-    statuses = list(dict.fromkeys(k for s in methods.values() for k in s["status_counts"]
-                                  if k != "converged"))  # failures by status
-    header = ["method", "tasks", "success", *statuses, *_FLAGS, "t_conv median [s]",
-              "t_conv p90 [s]", "t_conv max [s]"]
+    statuses = list(
+        dict.fromkeys(k for s in methods.values() for k in s["status_counts"] if k != "converged")
+    )  # failures by status
+    header = [
+        "method",
+        "tasks",
+        "success",
+        *statuses,
+        *_FLAGS,
+        "t_conv median [s]",
+        "t_conv p90 [s]",
+        "t_conv max [s]",
+    ]
     rows = []
     for m, s in methods.items():
         t = s["time_to_converge_s"]
-        rows.append([m, str(s["tasks"]), _cell(s["converged"], s["tasks"]),
-                     *(str(s["status_counts"].get(k, 0)) for k in statuses),
-                     *(str(s[f]) for f in _FLAGS),
-                     _num(t["median"]), _num(t["p90"]), _num(t["max"])])
+        rows.append(
+            [
+                m,
+                str(s["tasks"]),
+                _cell(s["converged"], s["tasks"]),
+                *(str(s["status_counts"].get(k, 0)) for k in statuses),
+                *(str(s[f]) for f in _FLAGS),
+                _num(t["median"]),
+                _num(t["p90"]),
+                _num(t["max"]),
+            ]
+        )
     lines += ["## Overview", "", *_table(header, rows), ""]
-    for key, title, unit in (("by_rotation_deg", "rotation angle", " [deg]"),
-                             ("by_distance_ratio", "distance ratio", "")):
+    for key, title, unit in (
+        ("by_rotation_deg", "rotation angle", " [deg]"),
+        ("by_distance_ratio", "distance ratio", ""),
+    ):
         lines += [f"## Success by {title}", ""]
         first = next(iter(methods.values()))[key] if methods else []
         rows = []
         for k, b in enumerate(first):
             hi = "]" if k == len(first) - 1 else ")"
-            rows.append([f"[{_edge(b['lo'])}, {_edge(b['hi'])}{hi}",
-                         *(_cell(s[key][k]["converged"], s[key][k]["n"])
-                           for s in methods.values())])
+            rows.append(
+                [
+                    f"[{_edge(b['lo'])}, {_edge(b['hi'])}{hi}",
+                    *(_cell(s[key][k]["converged"], s[key][k]["n"]) for s in methods.values()),
+                ]
+            )
         lines += [*_table([title + unit, *methods], rows), ""]
     missing = {m: s["without_geometry"] for m, s in methods.items() if s["without_geometry"]}
     if missing:
-        lines += [f"Results without task geometry (in no bin): {missing}; pass the task "
-                  "file(s) with `--tasks`.", ""]
+        lines += [
+            f"Results without task geometry (in no bin): {missing}; pass the task "
+            "file(s) with `--tasks`.",
+            "",
+        ]
     return "\n".join(lines)
 
 
@@ -224,8 +269,11 @@ def plot_success(summary: dict, key: str, path: str | os.PathLike) -> Path:
         y = [np.nan if b["success_rate"] is None else 100.0 * b["success_rate"] for b in bins]
         ax.plot(range(len(bins)), y, marker="o", label=f"{method} ({s['tasks']} tasks)")
     ax.set_xticks(range(len(labels)), labels)
-    ax.set_xlabel("rotation angle between initial and desired view [deg]"
-                  if key == "by_rotation_deg" else "distance ratio (desired / initial)")
+    ax.set_xlabel(
+        "rotation angle between initial and desired view [deg]"
+        if key == "by_rotation_deg"
+        else "distance ratio (desired / initial)"
+    )
     ax.set_ylabel("success rate [%]")
     ax.set_ylim(-5.0, 105.0)
     ax.grid(True, alpha=0.3)
@@ -245,10 +293,14 @@ def _strict_json(x):
     return None if isinstance(x, float) and not math.isfinite(x) else x
 
 
-def write_report(results_files: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
-                 task_files: Sequence[str | os.PathLike] = (),
-                 rotation_bins: Sequence[float] = ROTATION_BINS_DEG,
-                 distance_bins: Sequence[float] = DISTANCE_RATIO_BINS) -> dict[str, Path]:
+def write_report(
+    results_files: Sequence[str | os.PathLike],
+    out_dir: str | os.PathLike,
+    *,
+    task_files: Sequence[str | os.PathLike] = (),
+    rotation_bins: Sequence[float] = ROTATION_BINS_DEG,
+    distance_bins: Sequence[float] = DISTANCE_RATIO_BINS,
+) -> dict[str, Path]:
     """Write ``report.md``, ``summary.json``, ``success_vs_rotation.png`` and
     ``success_vs_distance_ratio.png`` into ``out_dir``; returns their paths by kind."""
     results = load_results(results_files)
@@ -260,12 +312,15 @@ def write_report(results_files: Sequence[str | os.PathLike], out_dir: str | os.P
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"markdown": out / "report.md", "summary": out / "summary.json"}
-    paths["markdown"].write_text(markdown_report(summary, [str(p) for p in results_files]),
-                                 encoding="utf-8")
+    paths["markdown"].write_text(
+        markdown_report(summary, [str(p) for p in results_files]), encoding="utf-8"
+    )
     paths["summary"].write_text(json.dumps(_strict_json(summary), indent=1), encoding="utf-8")
-    paths["rotation_plot"] = plot_success(summary, "by_rotation_deg",
-                                          out / "success_vs_rotation.png")
-    paths["distance_plot"] = plot_success(summary, "by_distance_ratio",
-                                          out / "success_vs_distance_ratio.png")
+    paths["rotation_plot"] = plot_success(
+        summary, "by_rotation_deg", out / "success_vs_rotation.png"
+    )
+    paths["distance_plot"] = plot_success(
+        summary, "by_distance_ratio", out / "success_vs_distance_ratio.png"
+    )
     log.info("report of %d result(s) in %s", len(results), out)
     return paths
