@@ -232,6 +232,7 @@ def _schedule(
     every outcome in ``sink``; replaces a broken process pool (if ``new_executor``)."""
     pending, in_flight = deque(todo), {}
     deaths: dict[int, int] = {}  # task index -> worker deaths while it was in flight
+    idle_breaks = 0  # consecutive pool breaks with no task in flight
     tasks = suite.tasks
 
     def submit(i: int) -> None:
@@ -275,6 +276,7 @@ def _schedule(
             if not broken and not submit_failed:
                 continue
             broken += harvest(wait(in_flight)[0])  # all of them fail once the pool breaks
+            idle_breaks = 0 if broken else idle_breaks + 1
             retry = 0
             for i in sorted(broken, reverse=True):
                 deaths[i] = deaths.get(i, 0) + 1
@@ -289,7 +291,7 @@ def _schedule(
                 else:
                     pending.appendleft(i)
                     retry += 1
-            if new_executor is None:
+            if new_executor is None or idle_breaks >= 3:
                 for i in pending:
                     msg = "executor failed: the process pool broke (BrokenProcessPool)"
                     sink.add(_error_result(suite, tasks[i], config, msg, True))

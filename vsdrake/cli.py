@@ -125,6 +125,10 @@ def cmd_run(args) -> int:
     except ImportError as err:
         print(f"vsdrake run: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"vsdrake run: interrupted; finished results are kept in {stream_path(args.out)}; "
+              "rerun with --resume to run the rest", file=sys.stderr)
+        return 130
     n_conv = sum(r["status"] == "converged" for r in results)
     print(f"wrote {len(results)} result(s) to {args.out} (stream {stream_path(args.out)}): "
           f"{n_conv} converged")

@@ -1,8 +1,8 @@
 """3D figures: the camera path in the object frame and a plan's scaled path in F_i.
 
 Helpers of :mod:`vsdrake.plotting` (which re-exports them); each draws on a given 3D ``Axes``
-(``fig.add_subplot(projection="3d")``) and returns the data lines it drew. Equal aspect, axes
-in metres (object frame) or in units of ``d_i`` (scaled plans).
+(``fig.add_subplot(projection="3d")``) and returns the data lines it drew. Equal scale (a cube
+around the data), axes in metres (object frame) or in units of ``d_i`` (scaled plans).
 """
 
 from __future__ import annotations
@@ -40,10 +40,21 @@ def camera_positions_O(record: SimulationRecord) -> np.ndarray:
     return p_W @ X_OW[:3, :3].T + X_OW[:3, 3]
 
 
-def _label_3d(ax, frame: str, title: str | None) -> None:
-    for a in _AXES:
-        getattr(ax, f"set_{a}label")(f"{a}$_{frame}$ [m]")
-    ax.set_aspect("equal")
+def _cube_limits(ax, points: np.ndarray) -> None:
+    """Equal scale on the three axes: a cube around ``points`` (readable ticks even for a
+    flat or thin path, unlike ``set_aspect("equal")`` on the data box)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    c, half = 0.5 * (lo + hi), 0.55 * max(float(np.max(hi - lo)), 1e-9)
+    ax.set_xlim(c[0] - half, c[0] + half)
+    ax.set_ylim(c[1] - half, c[1] + half)
+    ax.set_zlim(c[2] - half, c[2] + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+
+
+def _finish_3d(ax, points: np.ndarray, labels, title: str | None) -> None:
+    for a, label in zip(_AXES, labels, strict=True):
+        getattr(ax, f"set_{a}label")(label)
+    _cube_limits(ax, points)
     if title:
         ax.set_title(title)
     ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3)
@@ -93,7 +104,8 @@ def plot_camera_path_3d(ax, record: SimulationRecord, title: str | None = None) 
     _optical_axes(
         ax, np.array([X0[:3, 3], X_des[:3, 3]]), np.array([X0[:3, 2], X_des[:3, 2]]), length, "0.3"
     )
-    _label_3d(ax, "O", title)
+    pts = np.vstack([p, P, X_des[:3, 3]] + ([] if ref is None else [r]))
+    _finish_3d(ax, pts, [f"{a}$_O$ [m]" for a in _AXES], title)
     return lines
 
 
@@ -119,10 +131,5 @@ def plot_plan_path_3d(ax, plan, target_scaled=None, title: str | None = None) ->
         lines += _target_polygon(ax, np.asarray(target_scaled, dtype=float), "target (scaled)")
     length = 0.25 * max(np.ptp(pts, axis=0).max(), 1e-9)
     _optical_axes(ax, p[[0, -1]], R[[0, -1], :, 2], length, "0.3")
-    for a in _AXES:
-        getattr(ax, f"set_{a}label")(f"{a}$_i$ / $d_i$")
-    ax.set_aspect("equal")
-    if title:
-        ax.set_title(title)
-    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3)
+    _finish_3d(ax, pts, [f"{a}$_i$ / $d_i$" for a in _AXES], title)
     return lines

@@ -37,6 +37,8 @@ __all__ = [
     "scaled_depths",
     "scaled_points",
     "depth_ratios",
+    "four_point_basis",
+    "frame_depth_ratios",
 ]
 
 #: Values of :attr:`HomographyDecomposition.case`.
@@ -587,3 +589,49 @@ def depth_ratios(H: np.ndarray, m_i: np.ndarray, n_i: np.ndarray) -> np.ndarray:
             "the current camera"
         )
     return z
+
+
+# ------------------------------------------------------------------- per-frame fast path
+
+
+def four_point_basis(m: np.ndarray) -> np.ndarray:
+    """Projective basis ``B = [m1 m2 m3] diag(l)`` with ``B 1 = m4`` of 4 rays (4, 3).
+
+    Then ``H = B_dst B_src^{-1}`` is the exact homography of 4 correspondences (math.md §1:
+    the DLT interpolates 4 points). Raises ``ValueError`` when three rays are (nearly) coplanar
+    through the centre, i.e. three image points collinear.
+    """
+    Q = m[:3].T
+    det = np.linalg.det(Q)
+    scale = float(np.prod(np.linalg.norm(m[:3], axis=1)))
+    lam = np.linalg.solve(Q, m[3]) if abs(det) > 1e-12 * scale else None
+    if lam is None or np.min(np.abs(lam)) < 1e-9:
+        raise ValueError("image: three collinear or repeated points (target seen edge-on)")
+    return Q * lam
+
+
+def frame_depth_ratios(
+    B_src_inv: np.ndarray, m_src: np.ndarray, c_src: np.ndarray, m_dst: np.ndarray
+) -> np.ndarray:
+    """``Z_j^dst / d_i`` for 4 points from the exact 4-point homography (the controller's
+    per-frame measurement of law L2; same result as :func:`euclidean_homography` followed by
+    :func:`depth_ratios`, at a fraction of the cost).
+
+    Parameters
+    ----------
+    B_src_inv : (3, 3) inverse of :func:`four_point_basis` of the source (initial) rays.
+    m_src : (4, 3) source rays; c_src : (4,) ``n_i^T m_src,j``.
+    m_dst : (4, 3) rays of the current image.
+    """
+    H = four_point_basis(m_dst) @ B_src_inv
+    H = H / np.linalg.svd(H, compute_uv=False)[1]
+    Hm = m_src @ H.T
+    sg = np.einsum("ij,ij->i", Hm, m_dst)
+    if np.all(sg < 0.0):
+        Hm = -Hm
+    elif not np.all(sg > 0.0):
+        raise ValueError("current image: inconsistent depth signs (a point behind the camera?)")
+    zeta = Hm[:, 2] / c_src
+    if not np.all(zeta > 0.0):
+        raise ValueError("current image: a target point is behind the camera")
+    return zeta

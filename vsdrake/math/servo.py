@@ -20,7 +20,12 @@ import numpy as np
 
 from . import depth as dep
 from .control import bounded_twist, damped_pinv
-from .homography import depth_ratios, euclidean_homography
+from .homography import (
+    depth_ratios,
+    euclidean_homography,
+    four_point_basis,
+    frame_depth_ratios,
+)
 from .projection import interaction_matrix, normalize
 
 __all__ = [
@@ -99,6 +104,23 @@ class ServoModel:
     m_initial: np.ndarray
     n_i: np.ndarray
     zeta_desired: np.ndarray
+
+    def __post_init__(self):
+        c = self.m_initial @ self.n_i
+        if not np.all(c > 0.0):
+            raise ValueError("ServoModel: a target point is behind the initial camera for n_i")
+        object.__setattr__(self, "_c_initial", c)
+        basis = four_point_basis(self.m_initial) if self.num_points == 4 else None
+        object.__setattr__(self, "_basis_inv", None if basis is None else np.linalg.inv(basis))
+
+    def depth_ratios(self, p: np.ndarray) -> np.ndarray:
+        """``Z_j / d_i`` (N,) of the points in a current image ``p`` (N, 2), from the
+        homography initial -> current (math.md §3); raises ``ValueError`` on a degenerate view."""
+        if self._basis_inv is None:
+            return depth_ratios(euclidean_homography(self.K, self.p_initial, p),
+                                self.m_initial, self.n_i)
+        m = np.column_stack([normalize(self.K, p), np.ones(len(p))])
+        return frame_depth_ratios(self._basis_inv, self.m_initial, self._c_initial, m)
 
     @property
     def num_points(self) -> int:
@@ -187,7 +209,7 @@ def servo_step(
     mode = config.depth_mode
     theta_hat, rho_hat = state.theta_hat, state.rho_hat
     if mode == "plane":
-        zeta = depth_ratios(euclidean_homography(K, model.p_initial, p), model.m_initial, model.n_i)
+        zeta = model.depth_ratios(p)
         theta_hat, innovation = dep.plane_correct(
             theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g
         )

@@ -1,0 +1,123 @@
+"""``vsdrake bench``: the cost per control step of the Drake closed loop against a plain
+numpy loop of the same method, and the planner's cost per plan, measured in one run.
+
+Timings on shared machines are noisy: every figure is the median of several repetitions,
+and the ratios compare numbers measured in the same run, interleaved.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .math.servo import ControllerConfig
+from .scenario import scenario_from_task
+from .simulation import RunOptions, simulate
+from .suites import builtin_suite
+
+__all__ = ["run_bench", "machine_description"]
+
+
+def machine_description() -> dict:
+    """What the numbers were measured on."""
+    import pydrake
+
+    info = {"python": platform.python_version(), "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+            "numpy": np.__version__, "drake": getattr(pydrake, "__version__", "?")}
+    try:
+        model = [ln for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                 if ln.startswith("model name")]
+        info["cpu_model"] = model[0].split(":", 1)[1].strip() if model else ""
+    except OSError:
+        pass
+    try:
+        info["load_average"] = os.getloadavg()
+    except OSError:
+        pass
+    return info
+
+
+def _planner_cost(scenario, samples: int, repeats: int) -> list[float]:
+    from .math.plan_images import plan_from_images
+
+    meas = scenario.measurements
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        plan, _ = plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
+                                   image_bounds=meas.image_bounds)
+        plan.sample(np.linspace(0.0, plan.duration_s, samples))
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _loop_costs(build, scenario, config, t_end, repeats, factory):
+    from .baseline import numpy_loop_for
+
+    drake, numpy_ = [], []
+    for _ in range(repeats):  # interleaved so both see the same machine load
+        loop = build(scenario, config, camera_plant_factory=factory)
+        record = simulate(loop, RunOptions(max_time_s=t_end, image_tolerance=1e-300))
+        drake.append(record.info["wall_time_s"] / len(record.t))
+        base = numpy_loop_for(loop, t_end)
+        numpy_.append(base.wall_time_s / base.steps)
+    return drake, numpy_
+
+
+def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float = 8.0,
+              samples: int = 1000, task: str = "paper_sim1") -> dict:
+    """Measure and return (and write to ``out`` as JSON) the benchmark figures.
+
+    Parameters
+    ----------
+    out : JSON file to write (None: not written).
+    repeats : repetitions per figure (medians are reported).
+    t_end : simulated seconds per closed-loop run (the early stop is disabled).
+    samples : plan samples for the planner figure.
+    task : built-in paper task to use.
+    """
+    from diagrams.camera_plants import make_free_flying_camera, make_symbolic_free_flying_camera
+    from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
+
+    suite = builtin_suite("paper")
+    scenario = scenario_from_task(suite, suite.task(task))
+    config = ControllerConfig()
+    result = {"machine": machine_description(), "task": task, "repeats": repeats,
+              "simulated_time_s": t_end, "control_rate_hz": 1.0 / config.period_s}
+    planner = _planner_cost(scenario, samples, 5 * repeats)
+    result["planner_ms_per_plan"] = {"median": 1e3 * statistics.median(planner),
+                                     "samples": samples}
+    for label, build in (("planned", build_planned_ibvs), ("classical", build_classical_ibvs)):
+        for plant, factory in (("python_kinematics", make_free_flying_camera),
+                               ("cxx_kinematics", make_symbolic_free_flying_camera)):
+            drake, base = _loop_costs(build, scenario, config, t_end, repeats, factory)
+            ratios = [d / b for d, b in zip(drake, base, strict=True)]
+            result[f"{label}_{plant}"] = {
+                "drake_us_per_step": 1e6 * statistics.median(drake),
+                "numpy_us_per_step": 1e6 * statistics.median(base),
+                "ratio_drake_over_numpy": statistics.median(ratios),
+            }
+    if out is not None:
+        path = Path(out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result, indent=1))
+    return result
+
+
+def format_bench(result: dict) -> str:
+    """A few human-readable lines of :func:`run_bench`'s result."""
+    lines = [f"planner: {result['planner_ms_per_plan']['median']:.3f} ms per plan "
+             f"({result['planner_ms_per_plan']['samples']} samples; target <= 2 ms)"]
+    for key, r in result.items():
+        if isinstance(r, dict) and "drake_us_per_step" in r:
+            lines.append(f"{key:28s} drake {r['drake_us_per_step']:7.1f} us/step   numpy "
+                         f"{r['numpy_us_per_step']:7.1f} us/step   ratio "
+                         f"{r['ratio_drake_over_numpy']:.2f} (target <= 1.0)")
+    return "\n".join(lines)
