@@ -114,6 +114,13 @@ def _wire(builder, method, scenario, config, reference, model, plant_factory, ex
         logger = LogVectorOutput(source, builder, config.period_s)
         logger.set_name(f"log_{name}")
         loggers[name] = logger
+    for k in range(plant.num_output_ports()):  # extra plant signals, e.g. an arm's q and v
+        port = plant.get_output_port(k)
+        if port.get_name() not in ("X_WC", "X_WC_vector") and port.get_data_type().name == \
+                "kVectorValued":
+            logger = LogVectorOutput(port, builder, config.period_s)
+            logger.set_name(f"log_plant_{port.get_name()}")
+            loggers[f"plant_{port.get_name()}"] = logger
     return systems, loggers
 
 

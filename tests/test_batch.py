@@ -102,6 +102,7 @@ def test_stream_path():
     assert stream_path("r.out") == Path("r.out.jsonl")
 
 
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")  # the scheduler's HTTP server
 def test_same_results_serial_process_pool_and_dask(tmp_path):
     """workers=1, workers=2 and a Dask LocalCluster give the same numbers, in task order."""
     distributed = pytest.importorskip("distributed")

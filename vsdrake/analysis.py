@@ -53,7 +53,9 @@ class SimulationRecord:
     Signals (each (S, n)): ``features``, ``features_desired``, ``features_desired_dot`` (2N),
     ``depth``, ``depth_estimate``, ``visible`` (N), ``plan_phase``, ``time_scale`` (1),
     ``V_WC_C`` (6, ``[omega; v]`` in C), ``X_WC_vector`` (7). ``t`` (S,) [s].
-    ``info`` holds the task geometry and run metadata (JSON-serialisable).
+    ``info`` holds the task geometry and run metadata (JSON-serialisable); ``extra`` the
+    additional signals a camera plant exports (e.g. an arm's joint positions ``plant_q`` and
+    velocities ``plant_v``), each (S, n).
     """
 
     t: np.ndarray
@@ -68,6 +70,7 @@ class SimulationRecord:
     depth_estimate: np.ndarray
     X_WC_vector: np.ndarray
     info: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
 
     @property
     def X_WO(self) -> np.ndarray:
@@ -82,7 +85,9 @@ def save_record(record: SimulationRecord, path: str | Path) -> Path:
     """Write a record to ``.npz`` (signals as arrays, ``info`` as JSON)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {f.name: getattr(record, f.name) for f in fields(record) if f.name != "info"}
+    arrays = {f.name: getattr(record, f.name) for f in fields(record)
+              if f.name not in ("info", "extra")}
+    arrays.update({f"extra__{k}": v for k, v in record.extra.items()})
     np.savez_compressed(path, info=json.dumps(record.info), **arrays)
     return path
 
@@ -90,8 +95,11 @@ def save_record(record: SimulationRecord, path: str | Path) -> Path:
 def load_record(path: str | Path) -> SimulationRecord:
     """Read a record written by :func:`save_record`."""
     with np.load(Path(path), allow_pickle=False) as data:
-        kw = {f.name: np.array(data[f.name]) for f in fields(SimulationRecord) if f.name != "info"}
-        return SimulationRecord(info=json.loads(str(data["info"])), **kw)
+        kw = {f.name: np.array(data[f.name]) for f in fields(SimulationRecord)
+              if f.name not in ("info", "extra")}
+        extra = {k[len("extra__"):]: np.array(data[k]) for k in data.files
+                 if k.startswith("extra__")}
+        return SimulationRecord(info=json.loads(str(data["info"])), extra=extra, **kw)
 
 
 def plane_distance(X_OC: np.ndarray, points_O: np.ndarray) -> float:

@@ -21,7 +21,7 @@ import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import EventStatus
 
-from .analysis import SimulationRecord, reference_path_O
+from .analysis import SIGNALS, SimulationRecord, reference_path_O
 from .math.se3 import invert_pose
 
 __all__ = ["RunOptions", "simulate"]
@@ -128,7 +128,9 @@ def _record(loop, context, info) -> SimulationRecord:
         logs[name] = lg.data().T.copy()
         t = lg.sample_times().copy() if t is None else t
     n = min(len(v) for v in logs.values())
-    return SimulationRecord(t=t[:n], info=info, **{k: v[:n] for k, v in logs.items()})
+    signals = {k: v[:n] for k, v in logs.items() if k in SIGNALS}
+    extra = {k: v[:n] for k, v in logs.items() if k not in SIGNALS}
+    return SimulationRecord(t=t[:n], info=info, extra=extra, **signals)
 
 
 def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:

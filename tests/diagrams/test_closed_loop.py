@@ -136,3 +136,15 @@ def test_target_lost_is_a_status_and_logs_are_kept(tmp_path):
     again = load_record(path)
     np.testing.assert_array_equal(again.features, record.features)
     assert again.info["status"] == "target_lost"
+
+
+@pytest.mark.parametrize("name", ["paper_sim1", "paper_sim2"])
+def test_depth_modes_point_law_and_oracle(name):
+    """The per-point law (L1) converges too; the oracle tracks at least as well as L2."""
+    d = true_distance(PAPER, name)
+    _, _, point = run(PAPER, name, depth_mode="point", distance_guess_m=0.5 * d)
+    assert point["status"] == "converged" and point["final_depth_estimate_error"] < 0.02
+    _, _, plane = run(PAPER, name, depth_mode="plane", distance_guess_m=0.5 * d)
+    _, _, oracle = run(PAPER, name, depth_mode="true", distance_guess_m=0.5 * d)
+    assert oracle["status"] == "converged"
+    assert oracle["max_tracking_error"] < plane["max_tracking_error"]

@@ -149,17 +149,13 @@ def reference_features(K, m_initial, n_i, w, R_d, p, dp):
     dx_d_ds : (S, N, 2) their derivative with respect to ``s``.
     depth_ratio : (S, N) ``Z_j^d / d_i`` (positive when the point is in front of the camera).
     """
-    S = R_d.shape[0]
+    S, N = R_d.shape[0], m_initial.shape[0]
     c = m_initial @ n_i  # (N,)
-    Rt = np.swapaxes(R_d, 1, 2)
-    # columns: [m_1 ... m_N, p, dp] rotated back by R_d^T in one stacked product
-    V = np.concatenate(
-        [np.broadcast_to(m_initial.T, (S, 3, m_initial.shape[0])), p[:, :, None], dp[:, :, None]],
-        axis=2,
-    )
-    RV = Rt @ V
-    q = RV[:, :, :-2] - RV[:, :, -2:-1] * c  # (S, 3, N)
-    Rdp = RV[:, :, -1:]
+    Rt = np.ascontiguousarray(np.swapaxes(R_d, 1, 2))
+    Rm = (Rt.reshape(S * 3, 3) @ m_initial.T).reshape(S, 3, N)  # R_d^T m_j
+    Rp = np.einsum("ski,sk->si", R_d, p)  # R_d^T p
+    Rdp = np.einsum("ski,sk->si", R_d, dp)[:, :, None]  # R_d^T dp
+    q = Rm - Rp[:, :, None] * c  # (S, 3, N)
     w = np.broadcast_to(np.asarray(w, dtype=float), (S, 3))[:, :, None]
     q0, q1, q2 = q[:, 0], q[:, 1], q[:, 2]
     dq0 = -(w[:, 1] * q2 - w[:, 2] * q1) - Rdp[:, 0] * c
