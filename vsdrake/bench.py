@@ -71,8 +71,26 @@ def _loop_costs(build, scenario, config, t_end, repeats, factory):
     return drake, numpy_
 
 
+def _throughput(n_tasks: int, workers: int, method: str) -> dict:
+    import tempfile
+
+    from .batch import run_suite
+    from .runner import RunConfig
+    from .suites import random_suite
+
+    suite = random_suite(n_tasks, seed=0)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        results = run_suite(suite, RunConfig(method=method), Path(tmp) / "r.json",
+                            workers=workers)
+        wall = time.perf_counter() - t0
+    return {"tasks": n_tasks, "workers": workers, "wall_time_s": wall,
+            "converged": sum(r["status"] == "converged" for r in results)}
+
+
 def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float = 8.0,
-              samples: int = 1000, task: str = "paper_sim1") -> dict:
+              samples: int = 1000, task: str = "paper_sim1", throughput_tasks: int = 0,
+              workers: int = 2) -> dict:
     """Measure and return (and write to ``out`` as JSON) the benchmark figures.
 
     Parameters
@@ -82,6 +100,8 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
     t_end : simulated seconds per closed-loop run (the early stop is disabled).
     samples : plan samples for the planner figure.
     task : built-in paper task to use.
+    throughput_tasks : if > 0, also time ``vsdrake run`` (planned) on a random suite of this
+        many tasks with ``workers`` processes.
     """
     from diagrams.camera_plants import make_free_flying_camera, make_symbolic_free_flying_camera
     from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
@@ -104,6 +124,8 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
                 "numpy_us_per_step": 1e6 * statistics.median(base),
                 "ratio_drake_over_numpy": statistics.median(ratios),
             }
+    if throughput_tasks > 0:
+        result["throughput_planned"] = _throughput(throughput_tasks, workers, "planned")
     if out is not None:
         path = Path(out)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -120,4 +142,8 @@ def format_bench(result: dict) -> str:
             lines.append(f"{key:28s} drake {r['drake_us_per_step']:7.1f} us/step   numpy "
                          f"{r['numpy_us_per_step']:7.1f} us/step   ratio "
                          f"{r['ratio_drake_over_numpy']:.2f} (target <= 1.0)")
+    if "throughput_planned" in result:
+        r = result["throughput_planned"]
+        lines.append(f"throughput: {r['tasks']} random tasks (planned) in {r['wall_time_s']:.1f} s "
+                     f"with {r['workers']} workers, {r['converged']} converged")
     return "\n".join(lines)

@@ -122,7 +122,7 @@ def cmd_run(args) -> int:
         results = run_suite(suite, config, args.out, workers=args.workers,
                             scheduler=args.scheduler, resume=args.resume,
                             on_result=None if args.quiet else progress)
-    except ImportError as err:
+    except (ImportError, OSError) as err:  # no dask; scheduler unreachable
         print(f"vsdrake run: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -270,8 +270,35 @@ def add_report_parser(sub) -> None:
     p.set_defaults(func=cmd_report)
 
 
+def cmd_bench(args) -> int:
+    from .bench import format_bench, run_bench
+
+    if args.repeats < 1:
+        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    result = run_bench(args.out, repeats=args.repeats, t_end=args.sim_time,
+                       samples=args.samples, throughput_tasks=args.throughput_tasks,
+                       workers=args.workers)
+    print(format_bench(result))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def add_bench_parser(sub) -> None:
+    b = sub.add_parser("bench", help="per-step cost of the Drake loop vs a numpy loop, planner "
+                                     "cost, suite throughput (medians and ratios, one run)")
+    b.add_argument("--out", default="out/bench.json", help="JSON file to write")
+    b.add_argument("--repeats", type=int, default=7, help="repetitions per figure")
+    b.add_argument("--sim-time", type=float, default=8.0, help="simulated seconds per loop run")
+    b.add_argument("--samples", type=int, default=1000, help="plan samples for the planner cost")
+    b.add_argument("--throughput-tasks", type=int, default=0,
+                   help="also time `run` on a random suite of this many tasks (0: skip)")
+    b.add_argument("--workers", type=int, default=2, help="workers for the throughput figure")
+    b.set_defaults(func=cmd_bench)
+
+
 #: Adds one subcommand each; extend with another ``add_*_parser(sub)``.
-SUBCOMMANDS = [add_plan_parser, add_run_parser, add_tasks_parser, add_report_parser]
+SUBCOMMANDS = [add_plan_parser, add_run_parser, add_tasks_parser, add_report_parser,
+               add_bench_parser]
 
 
 def build_parser() -> argparse.ArgumentParser:

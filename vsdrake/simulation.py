@@ -36,6 +36,7 @@ class RunOptions:
     Attributes
     ----------
     settle_time_s : simulated time allowed after the plan's end [s].
+    regulation_time_s : simulated time allowed to a loop without a plan (classical IBVS) [s].
     max_time_s : hard limit of the simulated time [s] (None: plan duration + settle time).
     image_tolerance : early stop when every point is within this normalised image distance
         (``|K^{-1}`` error``|``, i.e. radians of view angle) of its reference after the plan...
@@ -50,6 +51,7 @@ class RunOptions:
     """
 
     settle_time_s: float = 8.0
+    regulation_time_s: float = 30.0
     max_time_s: float | None = None
     image_tolerance: float = 2e-7
     hold_time_s: float = 0.2
@@ -142,9 +144,12 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
     options = options or RunOptions()
     sc, cfg = loop.scenario, loop.config
     duration = loop.plan.duration_s if loop.plan is not None else 0.0
-    t_end = (
-        options.max_time_s if options.max_time_s is not None else duration + options.settle_time_s
-    )
+    if options.max_time_s is not None:
+        t_end = options.max_time_s
+    elif loop.plan is None:
+        t_end = options.regulation_time_s
+    else:
+        t_end = duration + options.settle_time_s
     simulator = Simulator(loop.diagram)
     ResetIntegratorFromFlags(simulator, options.integrator, cfg.period_s)
     integrator = simulator.get_mutable_integrator()

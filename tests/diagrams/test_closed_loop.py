@@ -148,3 +148,14 @@ def test_depth_modes_point_law_and_oracle(name):
     _, _, oracle = run(PAPER, name, depth_mode="true", distance_guess_m=0.5 * d)
     assert oracle["status"] == "converged"
     assert oracle["max_tracking_error"] < plane["max_tracking_error"]
+
+
+def test_saturation_slows_the_reference_instead_of_growing_the_error():
+    """A distance guess 4x too small plans linear speeds the robot cannot follow."""
+    d = true_distance(PAPER, "paper_sim1")
+    loop, record, slowed = run(PAPER, "paper_sim1", distance_guess_m=0.25 * d)
+    assert record.time_scale.min() < 0.9  # the reference was slowed
+    assert slowed["peak_linear_speed_mps"] <= loop.config.max_linear_speed_mps + 1e-9
+    _, _, clipped = run(PAPER, "paper_sim1", distance_guess_m=0.25 * d, slow_reference=False)
+    assert slowed["status"] == "converged"
+    assert slowed["max_tracking_error"] < 0.5 * clipped["max_tracking_error"]

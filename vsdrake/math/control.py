@@ -71,6 +71,7 @@ def bounded_twist(
     max_angular: float,
     max_linear: float,
     beta_cap: float = 1.0,
+    slow_reference: bool = True,
 ) -> tuple[np.ndarray, float]:
     """The IBVS twist ``V = J^+ (beta x_d_dot + k e)`` within the velocity bounds.
 
@@ -82,6 +83,8 @@ def bounded_twist(
     gain : ``k`` [1/s].
     max_angular, max_linear : bounds on ``|omega|`` [rad/s] and ``|v|`` [m/s].
     beta_cap : upper bound of the time scale (e.g. a ramp limit), in ``[0, 1]``.
+    slow_reference : if False, never slow the reference (``beta = 1``) and only scale the
+        whole twist into the bounds (for comparison: the tracking error then grows).
 
     Returns
     -------
@@ -90,9 +93,12 @@ def bounded_twist(
     """
     V_fb = gain * (J_pinv @ error)
     V_ff = J_pinv @ xd_dot
-    beta = min(beta_cap, largest_feasible_scale(V_fb, V_ff, max_angular, max_linear))
+    if slow_reference:
+        beta = min(beta_cap, largest_feasible_scale(V_fb, V_ff, max_angular, max_linear))
+    else:
+        beta = 1.0
     V = V_fb + beta * V_ff
-    if beta == 0.0:  # the feedback alone saturates: scale it, keeping its direction
+    if beta == 0.0 or not slow_reference:  # scale the twist into the bounds, same direction
         scale = min(
             1.0,
             max_angular / max(np.linalg.norm(V[:3]), 1e-300),

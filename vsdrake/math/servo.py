@@ -55,6 +55,8 @@ class ControllerConfig:
     observer : gains of the depth observers.
     rcond, damping : pseudo-inverse settings (see :func:`~vsdrake.math.control.damped_pinv`).
     beta_ramp_s : a slowed reference regains full speed over at least this time [s].
+    slow_reference : slow the reference when the bounds would be exceeded (default); if
+        False the twist is only scaled into the bounds (comparison mode).
     """
 
     period_s: float = 0.04
@@ -68,6 +70,7 @@ class ControllerConfig:
     rcond: float = 1e-9
     damping: float = 0.0
     beta_ramp_s: float = 0.5
+    slow_reference: bool = True
 
     def __post_init__(self):
         for key in (
@@ -238,6 +241,7 @@ def servo_step(
         config.max_angular_speed_radps,
         config.max_linear_speed_mps,
         beta_cap,
+        config.slow_reference,
     )
 
     if mode == "plane":
