@@ -57,7 +57,7 @@ def run_numpy_loop(
     *,
     noise_std: float = 0.0,
     seed: int = 0,
-    image_tolerance: float = 2e-7,
+    image_tolerance: float = 1e-6,
     hold_time_s: float = 0.2,
 ) -> NumpyLoopResult:
     """Simulate the closed loop with plain numpy (planned if ``plan`` is given, else classical

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -67,7 +68,8 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
     if hasattr(args, "settle_time"):
         opts = RunOptions(settle_time_s=args.settle_time,
                           on_leave_image=args.on_leave_image,
-                          max_time_s=args.max_time)
+                          max_time_s=args.max_time,
+                          image_tolerance=args.image_tolerance)
     return RunConfig(
         method=method,
         controller=ctrl,
@@ -118,8 +120,11 @@ def cmd_run(args) -> int:
     def progress(done: int, total: int, r: dict) -> None:
         print(f"[{done}/{total}] {r['name']}: {r['status']}", flush=True)
 
+    workers = args.workers
+    if workers is None:  # local processes by default: one per core, at most one per task
+        workers = max(1, min(os.cpu_count() or 1, len(suite.tasks)))
     try:
-        results = run_suite(suite, config, args.out, workers=args.workers,
+        results = run_suite(suite, config, args.out, workers=workers,
                             scheduler=args.scheduler, resume=args.resume,
                             on_result=None if args.quiet else progress)
     except (ImportError, OSError) as err:  # no dask; scheduler unreachable
@@ -194,6 +199,9 @@ def add_run_parser(sub) -> None:
     r.add_argument("--method", choices=METHODS, default="planned")
     r.add_argument("--out", required=True, help="results JSON file to write")
     r.add_argument("--plant", choices=PLANTS, default="free", help="camera plant")
+    r.add_argument("--image-tolerance", type=float, default=RunOptions().image_tolerance,
+                   help="stop once every point is this close to its reference after the plan "
+                        "(normalised image units, i.e. rad)")
     r.add_argument("--settle-time", type=float, default=RunOptions().settle_time_s,
                    help="simulated time after the plan [s]")
     r.add_argument("--max-time", type=float, default=None, help="hard limit of simulated time")
@@ -201,8 +209,9 @@ def add_run_parser(sub) -> None:
                    help="stop (target lost) or continue when a point leaves the image")
     r.add_argument("--save-logs", default=None, help="directory for .npz records")
     r.add_argument("--plots", default=None, help="directory for figures")
-    r.add_argument("--workers", type=int, default=1,
-                   help="local worker processes (0: run in this process)")
+    r.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per CPU core, at most one per "
+                        "task; 0: run in this process)")
     r.add_argument("--scheduler", default=None,
                    help="Dask scheduler address, e.g. tcp://host:8786 (needs vsdrake[dask]); "
                         "--workers is then ignored")

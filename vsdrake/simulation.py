@@ -53,7 +53,7 @@ class RunOptions:
     settle_time_s: float = 8.0
     regulation_time_s: float = 30.0
     max_time_s: float | None = None
-    image_tolerance: float = 2e-7
+    image_tolerance: float = 1e-6
     hold_time_s: float = 0.2
     on_leave_image: str = "stop"
     integrator: str = "runge_kutta3"
