@@ -349,7 +349,7 @@ def make_arm_camera_plant(
     return diagram
 
 
-def arm_task_setup(task, config: ArmConfig | None = None):
+def arm_task_setup(task, config: ArmConfig | None = None, *, meshcat: Meshcat | None = None):
     """Camera-plant factory and target pose for running ``task`` with the arm.
 
     Parameters
@@ -358,11 +358,13 @@ def arm_task_setup(task, config: ArmConfig | None = None):
         is placed by :func:`vsdrake.arm.place_target` so that the arm reaches the initial and
         desired camera poses and the straight path between them.
     config : ArmConfig or None (defaults).
+    meshcat : if given, the plants the factory builds draw the arm into it
+        (``MeshcatVisualizer``; see :mod:`diagrams.replay`).
 
     Returns
     -------
     factory : ``factory(X_WC_initial) -> Diagram`` (:func:`make_arm_camera_plant` with
-        ``config``; picklable).
+        ``config`` and ``meshcat``; picklable without a ``meshcat``).
     X_WO : (4, 4) target pose in the world.
     """
     config = config or ArmConfig()
@@ -372,4 +374,5 @@ def arm_task_setup(task, config: ArmConfig | None = None):
             X_WO = place_target([task.X_OC_initial, task.X_OC_desired], config)
         except UnreachableError as err:
             raise UnreachableError(f"task {task.name!r}: {err}") from None
-    return functools.partial(make_arm_camera_plant, config=config), np.asarray(X_WO, float)
+    factory = functools.partial(make_arm_camera_plant, config=config, meshcat=meshcat)
+    return factory, np.asarray(X_WO, float)

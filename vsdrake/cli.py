@@ -82,6 +82,7 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         policy=args.policy,
         save_logs=getattr(args, "save_logs", None),
         plots=getattr(args, "plots", None),
+        meshcat=getattr(args, "meshcat", None),
     )
 
 
@@ -209,6 +210,10 @@ def add_run_parser(sub) -> None:
                    help="stop (target lost) or continue when a point leaves the image")
     r.add_argument("--save-logs", default=None, help="directory for .npz records")
     r.add_argument("--plots", default=None, help="directory for figures")
+    r.add_argument("--meshcat", default=None, metavar="FILE",
+                   help="save a 3D replay (Drake Meshcat) of each run as a self-contained "
+                        "HTML file, one per task: FILE with '_<task>' inserted before the "
+                        "suffix, or with '{name}' replaced by the task name")
     r.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: one per CPU core, at most one per "
                         "task; 0: run in this process)")

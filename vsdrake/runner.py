@@ -17,7 +17,7 @@ from .math.servo import ControllerConfig
 from .simulation import RunOptions
 from .tasks import Task, TaskSuite
 
-__all__ = ["RunConfig", "run_task", "plan_task", "METHODS", "PLANTS"]
+__all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "METHODS", "PLANTS"]
 
 log = logging.getLogger(__name__)
 METHODS = ("planned", "classical")
@@ -40,6 +40,9 @@ class RunConfig:
     policy : plan candidate choice (``"margin"`` or ``"paper"``).
     save_logs : directory for the ``.npz`` records (None: not saved).
     plots : directory for figures (None: none).
+    meshcat : HTML file for a 3D replay of each run (Drake ``Meshcat``, see
+        :mod:`diagrams.replay`; None: no replay), one file per task: the task name is
+        inserted before the suffix, or replaces ``{name}`` (:func:`replay_path`).
     """
 
     method: str = "planned"
@@ -53,6 +56,7 @@ class RunConfig:
     policy: str = "margin"
     save_logs: str | None = None
     plots: str | None = None
+    meshcat: str | None = None
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -74,8 +78,24 @@ def _believed_K(K: np.ndarray, focal_error: float) -> np.ndarray | None:
     return K
 
 
-def build_loop(suite: TaskSuite, task: Task, config: RunConfig):
-    """Scenario and closed loop of one task (raises on bad input)."""
+def replay_path(template: str | Path, task_name: str) -> Path:
+    """The replay file of one task: ``{name}`` in ``template`` replaced by the task name, or
+    (no ``{name}``) ``_<task_name>`` inserted before the suffix (``run.html`` ->
+    ``run_arm_roll_180.html``). Always per task: the batch runner hands :func:`run_task` a
+    one-task copy of the suite, so the suite size is unknown here."""
+    text = str(template)
+    if "{name}" in text:
+        return Path(text.replace("{name}", task_name))
+    template = Path(text)
+    return template.with_name(f"{template.stem}_{task_name}{template.suffix or '.html'}")
+
+
+def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
+    """Scenario and closed loop of one task (raises on bad input).
+
+    ``replay`` (a :class:`diagrams.replay.ServoReplay`, optional) gets the camera frustum
+    animated along the real path and, with the arm, the arm drawn by ``MeshcatVisualizer``.
+    """
     from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
 
     from .scenario import scenario_from_task
@@ -85,7 +105,9 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig):
     if config.plant == "arm":
         from diagrams.arm_plant import arm_task_setup
 
-        factory, X_WO = arm_task_setup(task)
+        factory, X_WO = arm_task_setup(task, meshcat=None if replay is None else replay.meshcat)
+    if replay is not None:
+        factory = replay.wrap(factory)
     sc = scenario_from_task(
         suite,
         task,
@@ -134,10 +156,28 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
 
     wall0 = time.perf_counter()
     try:
-        loop = build_loop(suite, task, config)
+        replay = None
+        if config.meshcat:
+            from diagrams.replay import ServoReplay
+
+            replay = ServoReplay()
+        loop = build_loop(suite, task, config, replay)
+        if replay is not None:
+            replay.draw_scenario(loop.scenario)
+            if config.plant == "arm":
+                replay.include_in_view(np.zeros(3))  # the arm's base (ArmConfig.X_WB = I)
+            replay.start_recording()
         record = simulate(loop, config.options)
         result = compute_metrics(record)
+        if config.plant == "arm":
+            from .arm_metrics import record_joint_metrics
+
+            result.update(record_joint_metrics(record))
         result["wall_time_s"] = time.perf_counter() - wall0
+        if replay is not None:
+            replay.finish(record)
+            path = replay_path(config.meshcat, task.name)
+            result["replay_file"] = str(replay.save_html(path))
         if config.save_logs:
             path = Path(config.save_logs) / f"{task.name}_{config.method}.npz"
             result["log_file"] = str(save_record(record, path))

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from vsdrake.math import decomposition as dc
 from vsdrake.math import homography as hg
 from vsdrake.math import projection as pj
 from vsdrake.math import se3
@@ -82,7 +83,7 @@ def scene(rng, K, **kw):
                 pi=image(K, Xi, P), pf=image(K, Xf, P), pa=image(K, Xa, P))  # fmt: skip
 
 
-def matches(sol: hg.HomographySolution, R, T, n, tol=1e-8) -> bool:
+def matches(sol: dc.HomographySolution, R, T, n, tol=1e-8) -> bool:
     return (np.allclose(sol.R, R, atol=tol) and np.allclose(sol.T, T, atol=tol)
             and np.allclose(sol.n, n, atol=tol))  # fmt: skip
 
@@ -142,10 +143,10 @@ def test_decomposition_contains_truth_and_filter_keeps_it(K):
     counts = np.zeros(5, int)
     for _ in range(N_CASES):
         s = scene(rng, K)
-        sols = hg.decompose_homography(hg.euclidean_homography(K, s["pi"], s["pf"]))
+        sols = dc.decompose_homography(hg.euclidean_homography(K, s["pi"], s["pf"]))
         assert len(sols) == 4
         assert sum(matches(x, s["R"], s["T"], s["n"]) for x in sols) == 1
-        kept = hg.filter_positive_depth(sols, rays(K, s["pi"]), rays(K, s["pf"]))
+        kept = dc.filter_positive_depth(sols, rays(K, s["pi"]), rays(K, s["pf"]))
         assert any(matches(x, s["R"], s["T"], s["n"]) for x in kept)
         counts[len(kept)] += 1
     assert counts[1] + counts[2] == N_CASES and counts[2] > 0  # "4 -> 2" (math.md §2)
@@ -159,7 +160,7 @@ def test_decomposition_rotations_are_proper():
         Rz = se3.rotation_from_axis_angle(rng.normal(size=3) / np.sqrt(3), rng.uniform(0, 3))
         n = s["n"]
         for Hx in (H, 2.5 * H, Rz, Rz @ (np.eye(3) - 0.3 * np.outer(n, n))):  # incl. degenerate
-            for sol in hg.decompose_homography(Hx):
+            for sol in dc.decompose_homography(Hx):
                 np.testing.assert_allclose(np.linalg.det(sol.R), 1.0, atol=1e-12)
                 np.testing.assert_allclose(sol.R.T @ sol.R, np.eye(3), atol=1e-12)
                 if sol.has_normal:
@@ -180,7 +181,7 @@ def test_filter_uses_per_point_test_not_ma_shortcut():
         assert np.all(X_f[:, 2] > 0.0) and n[2] < 0.0
         m_i, m_f = X_i / X_i[:, 2:], X_f / X_f[:, 2:]
         H = hg.euclidean_homography(np.eye(3), m_i[:, :2], m_f[:, :2])
-        kept = hg.filter_positive_depth(hg.decompose_homography(H), m_i, m_f)
+        kept = dc.filter_positive_depth(dc.decompose_homography(H), m_i, m_f)
         assert any(matches(x, R, t, n, 1e-7) for x in kept)
 
 
@@ -193,7 +194,7 @@ def test_auxiliary_view_selects_truth(K):
     n_two = 0
     for _ in range(N_CASES):
         s = scene(rng, K)
-        dec = hg.decompose_with_auxiliary(K, s["pi"], s["pf"], s["pa"])
+        dec = dc.decompose_with_auxiliary(K, s["pi"], s["pf"], s["pa"])
         assert dec.case == "general" and dec.n_admissible in (1, 2) and not dec.warnings
         assert_solution(dec.solution, s["R"], s["T"], s["n"])
         assert dec.normal_angle_deg < 1e-6
@@ -221,7 +222,7 @@ def test_auxiliary_selection_with_image_noise():
             continue  # small baseline or near translation along the normal: ill-conditioned
         Xa = sideways(rng, Xi, d, frac=(0.1, 0.1))
         p = [image(K_METRIC, X, P, rng, 1e-6) for X in (Xi, Xf, Xa)]
-        dec = hg.decompose_with_auxiliary(K_METRIC, *p, tol_pure_rotation=1e-3)
+        dec = dc.decompose_with_auxiliary(K_METRIC, *p, tol_pure_rotation=1e-3)
         err = [se3.rotation_angle_between(c.R, R) + np.arccos(min(c.n @ n, 1.0))
                for c in dec.candidates]  # fmt: skip
         assert dec.candidates[int(np.argmin(err))] is dec.solution
@@ -239,7 +240,7 @@ def test_auxiliary_selection_with_more_points():
         Xi, Xf = random_camera(rng, P), random_camera(rng, P)
         R, T, n, d = ground_truth(Xi, Xf, P)
         p = [image(K_PIXEL, X, P) for X in (Xi, Xf, sideways(rng, Xi, d))]
-        assert_solution(hg.decompose_with_auxiliary(K_PIXEL, *p).solution, R, T, n)
+        assert_solution(dc.decompose_with_auxiliary(K_PIXEL, *p).solution, R, T, n)
 
 
 # -------------------------------------------------------------------------- degenerate cases
@@ -260,9 +261,9 @@ def test_pure_rotation(K):
         R, T, n, d = ground_truth(Xi, Xf, P)
         Xa = sideways(rng, Xi, d)
         pi, pf, pa = (image(K, X, P) for X in (Xi, Xf, Xa))
-        (sol,) = hg.decompose_homography(hg.euclidean_homography(K, pi, pf))
+        (sol,) = dc.decompose_homography(hg.euclidean_homography(K, pi, pf))
         assert not sol.has_normal and np.all(sol.T == 0.0) and sol.d_ratio == 1.0
-        dec = hg.decompose_with_auxiliary(K, pi, pf, pa)
+        dec = dc.decompose_with_auxiliary(K, pi, pf, pa)
         assert dec.case == "pure_rotation" and dec.aux_rotation_deg < 1e-6
         assert np.isnan(dec.normal_angle_deg) and "pure translation" in dec.warnings[0]
         assert_solution(dec.solution, R, np.zeros(3), n)
@@ -281,8 +282,8 @@ def test_translation_along_normal(K):
         R, T, n, d = ground_truth(Xi, Xf, P)
         pi, pf, pa = (image(K, X, P) for X in (Xi, Xf, sideways(rng, Xi, d)))
         H = hg.euclidean_homography(K, pi, pf)
-        assert len(hg.decompose_homography(H)) == 2
-        dec = hg.decompose_with_auxiliary(K, pi, pf, pa)
+        assert len(dc.decompose_homography(H)) == 2
+        dec = dc.decompose_with_auxiliary(K, pi, pf, pa)
         assert dec.case == "along_normal" and dec.n_admissible == 1
         assert_solution(dec.solution, R, T, n)
 
@@ -299,7 +300,7 @@ def test_near_translation_along_normal_warns_and_selects_truth():
         Xf = Xi @ se3.pose(se3.rotation_from_axis_angle(n, 0.3), tau * d)
         R, T, n, d = ground_truth(Xi, Xf, P)
         pi, pf, pa = (image(K_METRIC, X, P) for X in (Xi, Xf, sideways(rng, Xi, d)))
-        dec = hg.decompose_with_auxiliary(K_METRIC, pi, pf, pa)
+        dec = dc.decompose_with_auxiliary(K_METRIC, pi, pf, pa)
         assert dec.case == "general" and dec.n_admissible == 2
         assert "nearly coincide" in dec.warnings[0] and dec.runner_up_angle_deg < 5.0
         assert_solution(dec.solution, R, T, n)
@@ -310,7 +311,7 @@ def test_trivial_same_view(K):
     rng = np.random.default_rng(10)
     for _ in range(N_CASES):
         s = scene(rng, K)
-        dec = hg.decompose_with_auxiliary(K, s["pi"], s["pi"].copy(), s["pa"])
+        dec = dc.decompose_with_auxiliary(K, s["pi"], s["pi"].copy(), s["pa"])
         _, _, n, _ = ground_truth(s["Xi"], s["Xi"], s["P"])
         assert dec.case == "trivial"
         assert_solution(dec.solution, np.eye(3), np.zeros(3), n)
@@ -326,7 +327,7 @@ def test_scaled_reconstruction(K):
     for _ in range(N_CASES):
         s = scene(rng, K)
         X_i, X_f = (pj.points_in_camera(X, s["P"]) for X in (s["Xi"], s["Xf"]))
-        dec = hg.decompose_with_auxiliary(K, s["pi"], s["pf"], s["pa"])
+        dec = dc.decompose_with_auxiliary(K, s["pi"], s["pf"], s["pa"])
         m_i = rays(K, s["pi"])
         np.testing.assert_allclose(hg.scaled_depths(s["n"], m_i), X_i[:, 2] / s["d"], rtol=1e-9)
         np.testing.assert_allclose(dec.scaled_depths(), X_i[:, 2] / s["d"], rtol=1e-8)
@@ -378,7 +379,7 @@ def _bad_inputs():
                          ids=[b[0] for b in _bad_inputs()])  # fmt: skip
 def test_bad_input_raises(args, match):
     with pytest.raises(ValueError, match=match):
-        hg.decompose_with_auxiliary(*args)
+        dc.decompose_with_auxiliary(*args)
     if args[1].shape == args[2].shape and "aux" not in match:
         with pytest.raises(ValueError, match=match):
             hg.euclidean_homography(*args[:3])
@@ -403,10 +404,10 @@ def test_auxiliary_at_final_centre_does_not_disambiguate():
         Ra = se3.rotation_from_axis_angle(np.array([0.0, 0.0, 1.0]), rng.uniform(-1, 1))
         pa = image(K_METRIC, s["Xf"] @ se3.pose(Ra, np.zeros(3)), s["P"])  # same centre as F_f
         m = [rays(K_METRIC, p) for p in (s["pi"], s["pf"])]
-        sols = hg.decompose_homography(hg.euclidean_homography(K_METRIC, s["pi"], s["pf"]))
-        if len(hg.filter_positive_depth(sols, *m)) == 2:
+        sols = dc.decompose_homography(hg.euclidean_homography(K_METRIC, s["pi"], s["pf"]))
+        if len(dc.filter_positive_depth(sols, *m)) == 2:
             with pytest.raises(ValueError, match="does not disambiguate"):
-                hg.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
+                dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
             raised += 1
     assert raised > N_CASES // 2
 
@@ -418,14 +419,14 @@ def test_auxiliary_without_baseline():
         Ra = se3.rotation_from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.05)
         pa = image(K_METRIC, s["Xi"] @ se3.pose(Ra, np.zeros(3)), s["P"])
         with pytest.raises(ValueError, match="no baseline"):  # pure rotation between i and f
-            hg.decompose_with_auxiliary(K_METRIC, s["pi"], s["pi"], pa)
+            dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pi"], pa)
         m = [rays(K_METRIC, p) for p in (s["pi"], s["pf"])]
-        sols = hg.decompose_homography(hg.euclidean_homography(K_METRIC, s["pi"], s["pf"]))
-        if len(hg.filter_positive_depth(sols, *m)) == 2:
+        sols = dc.decompose_homography(hg.euclidean_homography(K_METRIC, s["pi"], s["pf"]))
+        if len(dc.filter_positive_depth(sols, *m)) == 2:
             with pytest.raises(ValueError, match="no baseline"):
-                hg.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
+                dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
         else:  # unique solution: the auxiliary view is not needed, only a warning
-            dec = hg.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
+            dec = dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
             assert "no baseline" in dec.warnings[0]
             assert_solution(dec.solution, s["R"], s["T"], s["n"])
 
@@ -438,7 +439,7 @@ def test_reconstruction_and_helpers_bad_input():
     with pytest.raises(ValueError, match="unit normal"):
         hg.scaled_points(2.0 * s["n"], m)
     with pytest.raises(ValueError, match="unit normal"):
-        hg.scaled_depths(hg.NORMAL_UNKNOWN, m)
+        hg.scaled_depths(dc.NORMAL_UNKNOWN, m)
     with pytest.raises(ValueError, match="shape"):
         hg.scaled_depths(s["n"], m[:, :1])
     with pytest.raises(ValueError, match="positive third component"):
@@ -446,16 +447,16 @@ def test_reconstruction_and_helpers_bad_input():
     with pytest.raises(ValueError, match="behind the current camera"):
         hg.depth_ratios(-np.eye(3), m, s["n"])
     with pytest.raises(ValueError, match="finite 3x3"):
-        hg.decompose_homography(np.full((3, 3), np.nan))
+        dc.decompose_homography(np.full((3, 3), np.nan))
     with pytest.raises(ValueError, match="finite 3x3"):
-        hg.decompose_homography(np.eye(4))
+        dc.decompose_homography(np.eye(4))
     with pytest.raises(ValueError, match="shapes differ"):
-        hg.filter_positive_depth([], m, m[:3])
-    assert hg.filter_positive_depth([], m, m) == []
+        dc.filter_positive_depth([], m, m[:3])
+    assert dc.filter_positive_depth([], m, m) == []
     with pytest.raises(ValueError, match="NaN or inf"):
         hg.check_no_three_collinear(np.full((4, 2), np.nan))
 
 
 def test_numpy_only():
-    code = "import sys, vsdrake.math.homography; assert 'pydrake' not in sys.modules"
+    code = "import sys, vsdrake.math.decomposition; assert 'pydrake' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .homography import HomographyDecomposition, decompose_with_auxiliary
+from .decomposition import HomographyDecomposition, decompose_with_auxiliary
 from .planning import ImagePlan, PlanLimits, plan_image_trajectory
 
 __all__ = ["plan_from_images"]
