@@ -36,7 +36,8 @@ def random_rotation(rng):
 
 def test_math_imports_without_pydrake():
     code = (
-        "import sys, vsdrake.math.se3, vsdrake.math.projection, vsdrake.math.homography, vsdrake.math.decomposition, "
+        "import sys, vsdrake.math.se3, vsdrake.math.projection, vsdrake.math.homography, "
+        "vsdrake.math.decomposition, "
         "vsdrake.math.planning, vsdrake.math.servo, vsdrake.math.plan_images, vsdrake.tasks; "
         "assert 'pydrake' not in sys.modules, sorted(m for m in sys.modules if 'drake' in m)"
     )
