@@ -70,8 +70,7 @@ def run_numpy_loop(
     goal = np.asarray(features_goal, float).ravel()
     zero = np.zeros_like(goal)
     if plan is not None:
-        ref = plan.sample_phase(0.0)
-        x_d, xd_dot = ref.features_desired[0].ravel(), ref.features_desired_dot[0].ravel()
+        x_d, xd_dot, _, _ = plan.reference_at(0.0)
     else:
         x_d, xd_dot = goal, zero
     logs = {
@@ -107,8 +106,7 @@ def run_numpy_loop(
         new_state = servo_step(model, config, state, features, x_d, xd_dot)
         if plan is not None:
             tau = 1.0 if plan.duration_s <= 0 else min(1.0, tau + beta_prev * T / plan.duration_s)
-            ref = plan.sample_phase(tau)
-            x_d, xd_dot = ref.features_desired[0].ravel(), ref.features_desired_dot[0].ravel()
+            x_d, xd_dot, _, _ = plan.reference_at(tau)
         state, beta_prev = new_state, new_state.time_scale
         x = rk3_step(x, state.V_WC_C, T)
     wall = time.perf_counter() - wall0

@@ -80,6 +80,10 @@ class _Monitor:
         K = loop.scenario.measurements.K
         self.scale = 1.0 / min(K[0, 0], K[1, 1])
         self.period = loop.config.period_s
+        self.root = None
+        self.depth_port = self.camera.GetOutputPort("depth")
+        self.visible_port = self.camera.GetOutputPort("visible")
+        self.error_port = self.controller.GetOutputPort("feature_error")
         self.reason, self.status, self.quiet_since = "", "", None
 
     def __call__(self, root_context) -> EventStatus:
@@ -88,8 +92,14 @@ class _Monitor:
         frame = t / self.period
         if abs(frame - round(frame)) > 1e-6:  # check at camera frames only (plants may step
             return EventStatus.Succeeded()  # faster than the camera)
-        cam_ctx = self.camera.GetMyContextFromRoot(root_context)
-        depth = self.camera.GetOutputPort("depth").Eval(cam_ctx)
+        if self.root is not root_context:  # subsystem contexts live as long as the root's
+            self.root = root_context
+            self.cam_ctx = self.camera.GetMyContextFromRoot(root_context)
+            self.ctrl_ctx = self.controller.GetMyContextFromRoot(root_context)
+            ref = self.loop.systems.get("reference")
+            self.ref_ctx = None if ref is None else ref.GetMyContextFromRoot(root_context)
+        cam_ctx = self.cam_ctx
+        depth = self.depth_port.Eval(cam_ctx)
         if np.any(depth <= 0.0):
             self.status, self.reason = (
                 "target_lost",
@@ -97,7 +107,7 @@ class _Monitor:
             )
             return EventStatus.ReachedTermination(d, self.reason)
         if self.options.on_leave_image == "stop":
-            visible = self.camera.GetOutputPort("visible").Eval(cam_ctx)
+            visible = self.visible_port.Eval(cam_ctx)
             if np.any(visible < 0.5):
                 self.status = "target_lost"
                 self.reason = (
@@ -107,11 +117,9 @@ class _Monitor:
                 return EventStatus.ReachedTermination(d, self.reason)
         phase = 1.0
         if self.phase_port is not None:
-            ref = self.loop.systems["reference"]
-            phase = self.phase_port.Eval(ref.GetMyContextFromRoot(root_context))[0]
+            phase = self.phase_port.Eval(self.ref_ctx)[0]
         if phase >= 1.0:
-            ctrl_ctx = self.controller.GetMyContextFromRoot(root_context)
-            err = self.controller.GetOutputPort("feature_error").Eval(ctrl_ctx)
+            err = self.error_port.Eval(self.ctrl_ctx)
             if np.max(np.abs(err)) * self.scale < self.options.image_tolerance and t > 0.0:
                 self.quiet_since = t if self.quiet_since is None else self.quiet_since
                 if t - self.quiet_since >= self.options.hold_time_s:

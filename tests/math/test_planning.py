@@ -212,3 +212,52 @@ def test_reference_features_vectorised_equals_single_samples():
         PAPER_K, plan.m_initial, plan.n_i, plan.path.w, path_rotations(plan.path, s), p, dp
     )
     np.testing.assert_allclose(x, many.features_desired, atol=1e-15)
+
+
+@pytest.mark.parametrize("family", PATH_FAMILIES)
+def test_single_sample_fast_path_equals_the_vectorised_one(family):
+    for P, Xi, Xf, Xa, p_i, p_f, p_a in cases(8, n=30):
+        R_if, tau, n_i, _ = relative_geometry(Xi, Xf)
+        try:
+            plan = plan_image_trajectory(PAPER_K, rays(PAPER_K, p_i), R_if, tau, n_i,
+                                         families=(family,))
+        except (PlanningError, ValueError):
+            continue
+        for t in np.linspace(0.0, 1.0, 7):
+            ref = plan.sample_phase(t)
+            x, dx, R_d, p = plan.reference_at(t)
+            scale = np.max(np.abs(ref.features_desired))
+            np.testing.assert_allclose(x, ref.features_desired[0].ravel(), atol=1e-13 * scale)
+            np.testing.assert_allclose(dx, ref.features_desired_dot[0].ravel(),
+                                       atol=1e-12 * max(1e-3, np.max(np.abs(dx))))
+            np.testing.assert_allclose(R_d, ref.R_d[0], atol=1e-14)
+            np.testing.assert_allclose(p, ref.p_d_scaled[0], atol=1e-14)
+
+
+def test_initial_view_equal_to_desired_view_is_the_trivial_plan():
+    P, Xi, Xf, Xa, p_i, p_f, p_a = cases(9, n=1)[0]
+    plan, dec = plan_from_images(PAPER_K, p_i, p_i.copy(), p_a)
+    assert dec.case == "trivial" and plan.duration_s == 0.0
+    ref = plan.sample([0.0, 1.0, 10.0])
+    np.testing.assert_allclose(ref.features_desired, np.broadcast_to(p_i, (3, 4, 2)), atol=1e-15)
+    np.testing.assert_array_equal(ref.features_desired_dot, 0.0)
+
+
+@pytest.mark.parametrize(
+    "mutate, match",
+    [
+        (lambda p: p.__setitem__((2,), p[1] + (p[1] - p[0])), "collinear"),
+        (lambda p: p.__setitem__((3,), p[0]), "repeated"),
+        (lambda p: p.__setitem__((1, 0), np.nan), "NaN"),
+    ],
+)
+def test_bad_images_are_refused_with_a_message(mutate, match):
+    P, Xi, Xf, Xa, p_i, p_f, p_a = cases(10, n=1)[0]
+    bad = p_f.copy()
+    mutate(bad)
+    with pytest.raises(ValueError, match=match):
+        plan_from_images(PAPER_K, p_i, bad, p_a)
+    with pytest.raises(ValueError, match="singular"):
+        plan_from_images(np.diag([0.01, 0.0, 1.0]), p_i, p_f, p_a)
+    with pytest.raises(ValueError, match="shape"):
+        plan_from_images(PAPER_K, p_i[:, :1], p_f, p_a)

@@ -16,9 +16,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .paths import PATH_FAMILIES, PathSpec, evaluate_path, make_path, path_rotations
+from .paths import (
+    PATH_FAMILIES,
+    PathSpec,
+    cross3,
+    evaluate_path,
+    make_path,
+    path_rotations,
+)
 from .projection import bounds_margin
-from .se3 import axis_angle_from_rotation
+from .se3 import axis_angle_from_rotation, skew
 from .timelaw import QUINTIC_PEAK_RATE, normalized_time, quintic, quintic_rate
 
 __all__ = [
@@ -108,6 +115,43 @@ class ImagePlan:
     reason: str
     warnings: tuple[str, ...] = ()
     candidates: tuple[CandidateReport, ...] = field(default=())
+
+    def __post_init__(self):
+        path = self.path
+        U = skew(path.u)
+        object.__setattr__(self, "_fast", {
+            "U": U, "U2": U @ U, "Wt": skew(path.w).T, "uq": cross3(path.u, path.q),
+            "c": self.m_initial @ self.n_i, "K2t": self.K[:2, :2].T, "k0": self.K[:2, 2],
+        })
+
+    def reference_at(self, tau: float):
+        """The reference at one normalised time (the per-frame hot path; same values as
+        :meth:`sample_phase`, without its stacking).
+
+        Returns
+        -------
+        x_d : (2N,) reference image points. xd_dot : (2N,) their rates [1/s] (nominal law).
+        R_d : (3, 3) reference orientation in F_i. p : (3,) scaled reference position.
+        """
+        f, path = self._fast, self.path
+        tau = min(max(float(tau), 0.0), 1.0)
+        s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+        sdot = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        phi = s * path.theta
+        c, sn = np.cos(phi), np.sin(phi)
+        if path.linear:
+            p, dp = s * path.tau, path.tau
+        else:
+            p = path.q - (c * path.q + sn * f["uq"]) + s * path.tau_par
+            dp = path.theta * (sn * path.q - c * f["uq"]) + path.tau_par
+            if path.family.endswith("mirrored"):
+                p, dp = path.S @ p, path.S @ dp
+        R_d = np.eye(3) + sn * f["U"] + (1.0 - c) * f["U2"]
+        q = (self.m_initial - np.outer(f["c"], p)) @ R_d  # rows: R_d^T (m_j - p c_j)
+        dq = -(q @ f["Wt"]) - np.outer(f["c"], dp @ R_d)
+        m = q[:, :2] / q[:, 2:]
+        dm = (dq[:, :2] - m * dq[:, 2:]) / q[:, 2:]
+        return ((m @ f["K2t"] + f["k0"]).ravel(), (dm @ f["K2t"]).ravel() * sdot, R_d, p)
 
     def sample(self, t: np.ndarray | float) -> PlanSamples:
         """Evaluate the plan at times ``t`` [s] (clipped to ``[0, duration_s]``)."""

@@ -64,12 +64,13 @@ class CameraKinematics(LeafSystem):
         V = self._twist.Eval(context)
         derivatives.get_mutable_vector().SetFromVector(body_twist_pose_rate(x, V))
 
+    def _calc_pose_vector(self, context, output):
+        output.SetFromVector(self._pose_vector(context))
+
     def _calc_pose(self, context, output):
         x = self._pose_vector(context)
         output.set_value(RigidTransform(Quaternion(x[:4]), x[4:]))
 
-    def _calc_pose_vector(self, context, output):
-        output.SetFromVector(self._pose_vector(context))
 
 
 class PoseVectorToTransform(LeafSystem):
@@ -100,6 +101,9 @@ class PoseVectorToTransform(LeafSystem):
         x = self._in.Eval(context).copy()
         x[:4] /= np.linalg.norm(x[:4])
         return x
+
+    def _calc_pose_vector(self, context, output):
+        output.SetFromVector(self._pose_vector(context))
 
     def _calc_pose(self, context, output):
         x = self._unit(context)

@@ -66,9 +66,8 @@ class ImageTrajectoryPlanner(LeafSystem):
         return self._plan
 
     def _reference(self, tau: float):
-        ref = self._plan.sample_phase(tau)
-        pose = np.concatenate([quaternion_from_rotation(ref.R_d[0]), ref.p_d_scaled[0]])
-        return ref.features_desired[0].ravel(), ref.features_desired_dot[0].ravel(), pose
+        x, dx, R_d, p = self._plan.reference_at(tau)
+        return x, dx, np.concatenate([quaternion_from_rotation(R_d), p])
 
     def _update(self, context, discrete_state):
         beta = self._scale.Eval(context)[0] if self._scale.HasValue(context) else 1.0

@@ -1,0 +1,136 @@
+"""The built-in arm suite on the arm plant: convergence, joint limits, same path as free-flying.
+
+One module fixture simulates every task of ``builtin_suite("arm")`` on both camera plants
+(about 15 s); the tests read its records.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import PortDataType
+
+from diagrams.arm_plant import make_arm_camera_plant
+from diagrams.camera_plants import make_free_flying_camera
+from vsdrake.analysis import compute_metrics
+from vsdrake.arm_metrics import JOINT_METRIC_KEYS, record_joint_metrics
+from vsdrake.math.se3 import pose_matrix_from_vector, rotation_angle_between
+from vsdrake.runner import RunConfig, build_loop, run_task
+from vsdrake.simulation import simulate
+from vsdrake.suites import ARM_TARGET_X_WO, builtin_suite
+from vsdrake.tasks import Task, TaskSuite
+
+SUITE = builtin_suite("arm")
+#: Measured (drake 1.51, default controller): max 0.6 mm, RMS 0.2 mm, 0.02 deg.
+PATH_MAX_MM, PATH_RMS_MM, PATH_ROTATION_DEG = 2.0, 1.0, 0.2
+
+
+def _ports(diagram) -> tuple[list, list]:
+    def desc(port):
+        size = port.size() if port.get_data_type() == PortDataType.kVectorValued else None
+        return port.get_name(), port.get_data_type(), size
+
+    inputs = [desc(diagram.get_input_port(i)) for i in range(diagram.num_input_ports())]
+    outputs = [desc(diagram.get_output_port(i)) for i in range(diagram.num_output_ports())]
+    return inputs, outputs
+
+
+def test_arm_and_free_plants_expose_the_same_ports():
+    X_WC = ARM_TARGET_X_WO @ SUITE.tasks[0].X_OC_initial
+    free_in, free_out = _ports(make_free_flying_camera(X_WC))
+    arm_in, arm_out = _ports(make_arm_camera_plant(X_WC))
+    assert arm_in == free_in == [("V_WC_C", PortDataType.kVectorValued, 6)]
+    assert arm_out[: len(free_out)] == free_out  # X_WC (abstract), X_WC_vector (7)
+    assert [p[0] for p in free_out] == ["X_WC", "X_WC_vector"]
+    # the arm adds only its joint signals, which the loops log as plant_q / plant_v
+    assert arm_out[len(free_out) :] == [
+        ("q", PortDataType.kVectorValued, 6),
+        ("v", PortDataType.kVectorValued, 6),
+    ]
+
+
+def test_arm_suite_is_in_front_of_the_robot():
+    assert len(SUITE.tasks) == 6
+    assert {"arm_sim1_scaled", "arm_roll_180"} <= {t.name for t in SUITE.tasks}
+    for task in SUITE.tasks:
+        np.testing.assert_array_equal(task.X_WO, ARM_TARGET_X_WO)
+        for X_OC in (task.X_OC_initial, task.X_OC_desired):
+            p_W = (ARM_TARGET_X_WO @ X_OC)[:3, 3]
+            assert p_W[0] > 0.05 and p_W[2] > ARM_TARGET_X_WO[2, 3]  # in front, above target
+            assert np.linalg.norm(p_W) < 0.85  # inside the arm's reach
+    roll = SUITE.task("arm_roll_180")
+    assert rotation_angle_between(roll.X_OC_initial[:3, :3], roll.X_OC_desired[:3, :3]) == (
+        pytest.approx(np.pi)
+    )
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[str, dict]:
+    """``{task: {"free": record, "arm": record}}`` for every task of the arm suite."""
+    out = {}
+    for task in SUITE.tasks:
+        out[task.name] = {
+            plant: simulate(build_loop(SUITE, task, RunConfig(plant=plant)))
+            for plant in ("free", "arm")
+        }
+    return out
+
+
+def path_difference(free, arm) -> tuple[float, float, float]:
+    """Max and RMS camera-position distance [mm] and max rotation difference [deg] between
+    two runs, sample by sample over their common time span."""
+    n = min(len(free.t), len(arm.t))
+    np.testing.assert_allclose(free.t[:n], arm.t[:n], atol=1e-9)
+    d = np.linalg.norm(free.X_WC_vector[:n, 4:] - arm.X_WC_vector[:n, 4:], axis=1)
+    rot = [
+        rotation_angle_between(
+            pose_matrix_from_vector(a)[:3, :3], pose_matrix_from_vector(b)[:3, :3]
+        )
+        for a, b in zip(free.X_WC_vector[:n], arm.X_WC_vector[:n], strict=True)
+    ]
+    return 1e3 * float(d.max()), 1e3 * float(np.sqrt(np.mean(d**2))), float(np.rad2deg(max(rot)))
+
+
+@pytest.mark.parametrize("name", [t.name for t in SUITE.tasks])
+def test_planned_method_converges_on_the_arm_within_joint_limits(runs, name):
+    arm = runs[name]["arm"]
+    m = compute_metrics(arm)
+    assert m["status"] == "converged", m["message"]
+    assert m["final_position_error_m"] < 1e-3 and m["final_rotation_error_deg"] < 0.1
+    assert not m["left_image"] and not m["behind_camera"]
+    joints = record_joint_metrics(arm)
+    assert joints["joint_limits_respected"]
+    assert joints["joint_limit_margin_rad"] > 0.1  # measured >= 0.27 rad (the 180 deg roll)
+    assert joints["peak_joint_speed_ratio"] < 0.5  # measured <= 0.26 of the URDF's pi rad/s
+
+
+@pytest.mark.parametrize("name", [t.name for t in SUITE.tasks])
+def test_free_and_arm_runs_follow_the_same_camera_path(runs, name):
+    free, arm = runs[name]["free"], runs[name]["arm"]
+    assert compute_metrics(free)["status"] == "converged"
+    d_max, d_rms, rot_max = path_difference(free, arm)
+    assert d_max < PATH_MAX_MM and d_rms < PATH_RMS_MM and rot_max < PATH_ROTATION_DEG
+
+
+def test_run_task_on_the_arm_reports_joint_metrics():
+    r = run_task(SUITE, "arm_z_translation", RunConfig(plant="arm"))
+    assert r["status"] == "converged", r["message"]
+    assert set(JOINT_METRIC_KEYS) <= set(r)
+    assert len(r["joint_limit_margins_rad"]) == len(r["peak_joint_speeds_radps"]) == 6
+    assert r["peak_joint_speed_radps"] == pytest.approx(max(r["peak_joint_speeds_radps"]))
+    free = run_task(SUITE, "arm_z_translation", RunConfig(plant="free"))
+    assert not set(JOINT_METRIC_KEYS) & set(free)
+
+
+def test_unreachable_task_is_reported_not_raised():
+    far = SUITE.task("arm_z_translation")
+    X_WO = np.array(ARM_TARGET_X_WO)
+    X_WO[0, 3] = 3.0  # 3 m in front of the base: out of reach
+    suite = TaskSuite(
+        SUITE.camera,
+        SUITE.points_O,
+        (Task("too_far", far.X_OC_initial, far.X_OC_desired, X_WO=X_WO),),
+    )
+    r = run_task(suite, "too_far", RunConfig(plant="arm"))
+    assert r["status"] == "error" and not r["converged"]
+    assert r["message"].startswith("UnreachableError: the arm cannot reach the camera pose")

@@ -1,0 +1,155 @@
+"""3D replay (diagrams.replay): frustum geometry, plant wrapping, HTML export, headless view.
+
+The screenshot tests need Debian's ``chromium`` (``apt-get install -y chromium``) and are
+skipped without it. The page is rendered with software WebGL (SwiftShader).
+"""
+
+from __future__ import annotations
+
+import base64
+import re
+import subprocess
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+from pydrake.systems.framework import PortDataType
+
+from diagrams.arm_plant import arm_task_setup
+from diagrams.camera_plants import make_free_flying_camera
+from diagrams.replay import ServoReplay, frustum_segments_C, with_frustum_animator
+from diagrams.servo_loops import build_planned_ibvs
+from vsdrake.math.projection import project
+from vsdrake.runner import RunConfig, run_task
+from vsdrake.scenario import scenario_from_task
+from vsdrake.simulation import RunOptions, simulate
+from vsdrake.suites import DEFAULT_CAMERA, builtin_suite
+
+CHROMIUM = Path("/usr/bin/chromium")
+SUITE = builtin_suite("arm")
+SHORT = RunOptions(max_time_s=1.0)
+
+
+def test_frustum_corners_back_project_to_the_image_corners():
+    K, bounds = DEFAULT_CAMERA.K, DEFAULT_CAMERA.image_bounds
+    start, end = frustum_segments_C(K, bounds, 0.3)
+    assert start.shape == end.shape == (3, 8)
+    np.testing.assert_array_equal(start[:, :4], np.zeros((3, 4)))  # edges from the centre
+    corners = end[:, :4].T
+    np.testing.assert_allclose(corners[:, 2], 0.3)
+    uv = project(K, corners)
+    expected = [[0.0, 0.0], [1280.0, 0.0], [1280.0, 960.0], [0.0, 960.0]]
+    np.testing.assert_allclose(uv, expected, atol=1e-9)
+    np.testing.assert_allclose(start[:, 4:], end[:, :4])  # the rectangle closes on itself
+    np.testing.assert_allclose(end[:, 4:], np.roll(end[:, :4], -1, axis=1))
+
+
+def _ports(d):
+    return [
+        (
+            p.get_name(),
+            p.get_data_type(),
+            p.size() if p.get_data_type() == PortDataType.kVectorValued else 0,
+        )
+        for p in [d.get_input_port(i) for i in range(d.num_input_ports())]
+        + [d.get_output_port(i) for i in range(d.num_output_ports())]
+    ]
+
+
+def test_wrapped_plants_keep_their_ports():
+    replay = ServoReplay()
+    task = SUITE.task("arm_roll_180")
+    X_WC = task.X_WO @ task.X_OC_initial
+    arm_factory, _ = arm_task_setup(task)
+    for factory in (make_free_flying_camera, arm_factory):
+        plain, wrapped = (
+            factory(X_WC),
+            with_frustum_animator(factory, replay.meshcat, "/x", 0.1)(X_WC),
+        )
+        assert _ports(wrapped) == _ports(plain)
+        assert wrapped.GetSubsystemByName("frustum_animator") is not None
+
+
+def _decoded_commands(html: str) -> bytes:
+    """The msgpack commands ``Meshcat.StaticHtml`` embeds (base64 data URLs), concatenated."""
+    blobs = re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"', html)
+    return b"".join(base64.b64decode(b) for b in blobs)
+
+
+def screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
+    """Render ``html`` in headless Chromium (800 x 600) and return the RGB image (floats)."""
+    if not CHROMIUM.exists():
+        pytest.skip("no /usr/bin/chromium (Debian package 'chromium'; .ci/run installs it)")
+    cmd = [
+        str(CHROMIUM),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--enable-unsafe-swiftshader",  # software WebGL without a GPU (Chromium >= 137)
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={profile}",
+        f"--screenshot={png}",
+        "--window-size=800,600",
+        "--virtual-time-budget=5000",
+        html.resolve().as_uri(),
+    ]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    return matplotlib.image.imread(png)[..., :3]
+
+
+def assert_scene_shows(image: np.ndarray) -> None:
+    """Not a blank page: coloured pixels (the background is grey) and the red target.
+
+    Calibration: an empty Meshcat scene has 0.05% coloured pixels (the world axes) and no
+    red ones; the replays of the arm suite 0.4% (free plant) to 1.5% (arm) and ~470 red.
+    """
+    saturation = image.max(axis=-1) - image.min(axis=-1)
+    red = (image[..., 0] > 0.6) & (image[..., 1] < 0.35) & (image[..., 2] < 0.35)
+    assert np.mean(saturation > 0.25) > 0.002
+    assert np.count_nonzero(red) > 100
+
+
+def test_run_task_saves_a_replay_that_shows_the_scene(tmp_path):
+    config = RunConfig(options=SHORT, meshcat=str(tmp_path / "replay.html"))
+    r = run_task(SUITE, "arm_sim1_scaled", config)
+    assert r["status"] == "not_converged" and r["sim_time_s"] == pytest.approx(1.0, abs=0.05)
+    html = Path(r["replay_file"])
+    assert html == tmp_path / "replay_arm_sim1_scaled.html"
+    text = html.read_text(encoding="utf-8")
+    assert 1e6 < len(text) < 2e7
+    # self-contained: no script, style sheet or image loaded from the network
+    assert not re.findall(r"<(?:script|link|img)\b[^>]*(?:src|href)=[\"']?(?:https?:)?//", text)
+    commands = _decoded_commands(text)
+    for path in ("target", "camera", "planned_path", "real_path", "desired_view"):
+        assert f"/vsdrake/{path}".encode() in commands
+    assert b"set_animation" in commands
+    assert_scene_shows(screenshot(html, tmp_path / "free.png", tmp_path / "profile"))
+
+
+def test_arm_replay_records_the_robot(tmp_path):
+    task = SUITE.task("arm_roll_180")
+    replay = ServoReplay()
+    factory, X_WO = arm_task_setup(task, meshcat=replay.meshcat)
+    scenario = scenario_from_task(SUITE, task, X_WO=X_WO)
+    loop = build_planned_ibvs(scenario, camera_plant_factory=replay.wrap(factory))
+    replay.draw_scenario(loop.scenario)
+    replay.include_in_view(np.zeros(3))
+    replay.start_recording()
+    record = simulate(loop, SHORT)
+    replay.finish(record)
+    for path in ("/drake/visualizer", "/vsdrake/camera", "/vsdrake/real_path"):
+        assert replay.meshcat.HasPath(path), path
+    html = replay.save_html(tmp_path / "arm.html")
+    commands = _decoded_commands(html.read_text(encoding="utf-8"))
+    assert b"/drake/visualizer" in commands and b"set_animation" in commands
+    assert_scene_shows(screenshot(html, tmp_path / "arm.png", tmp_path / "profile"))
+
+
+def test_replay_rejects_a_bad_frame_rate():
+    with pytest.raises(ValueError, match="frames_per_second"):
+        ServoReplay(frames_per_second=0.0)
