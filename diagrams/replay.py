@@ -232,6 +232,11 @@ class ServoReplay:
         self._extent_points.append(np.atleast_2d(np.asarray(points_W, dtype=float)))
         self.frame_view()
 
+    def include_arm(self, X_WB: np.ndarray | None = None) -> None:
+        """Keep the arm in view: its base at ``X_WB`` (default identity) and 0.6 m above it."""
+        X_WB = np.eye(4) if X_WB is None else np.asarray(X_WB, dtype=float)
+        self.include_in_view(X_WB[:3, 3] + np.outer([0.0, 0.6], X_WB[:3, 2]))
+
     def frame_view(self) -> None:
         """Point the browser's camera at everything drawn (and :meth:`include_in_view`)."""
         if not self._extent_points:

@@ -10,7 +10,7 @@ wrong guess only.
 
 Writes, per simulation, the figures of the paper's Figs. 2-5 (views, camera twist, image and
 depth-estimate errors, image and 3D trajectories; see
-:func:`vsdrake.plotting.save_run_figures`) and ``summary.json`` with the convergence metrics::
+:func:`vsdrake.figures.save_run_figures`) and ``summary.json`` with the convergence metrics::
 
     python examples/paper_simulations.py --out out/paper_simulations
 """
@@ -27,8 +27,8 @@ import numpy as np
 
 from diagrams.servo_loops import build_planned_ibvs
 from vsdrake.analysis import compute_metrics, plane_distance
+from vsdrake.figures import save_run_figures
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
-from vsdrake.plotting import save_run_figures
 from vsdrake.scenario import scenario_from_task
 from vsdrake.simulation import RunOptions, simulate
 from vsdrake.suites import builtin_suite

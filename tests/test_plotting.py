@@ -7,6 +7,7 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from vsdrake import figures as vf
 from vsdrake import plotting as vp
 from vsdrake.analysis import SimulationRecord
 from vsdrake.math.projection import points_in_camera, project
@@ -215,7 +216,7 @@ def test_plan_plots(ax, ax3d):
 
 
 def test_save_run_figures(tmp_path):
-    paths = vp.save_run_figures(make_record(), tmp_path / "figs")
+    paths = vf.save_run_figures(make_record(), tmp_path / "figs")
     assert [p.name for p in paths] == [
         f"synthetic_planned_{k}.png" for k in ("views", "velocities", "errors", "paths")
     ]
@@ -229,6 +230,6 @@ def test_save_plan_figures_skips_failed_plans(tmp_path):
         {"name": "paper_sim2", "error": "no plan", "warnings": ["no plan"]},
         _plan("not_in_suite"),
     ]
-    paths = vp.save_plan_figures(suite, plans, tmp_path)
+    paths = vf.save_plan_figures(suite, plans, tmp_path)
     assert [p.name for p in paths] == ["paper_sim1_plan.png", "not_in_suite_plan.png"]
     assert all(p.stat().st_size > 5000 for p in paths)

@@ -7,6 +7,7 @@ skipped without it. The page is rendered with software WebGL (SwiftShader).
 from __future__ import annotations
 
 import base64
+import json
 import re
 import subprocess
 from pathlib import Path
@@ -138,7 +139,7 @@ def test_arm_replay_records_the_robot(tmp_path):
     scenario = scenario_from_task(SUITE, task, X_WO=X_WO)
     loop = build_planned_ibvs(scenario, camera_plant_factory=replay.wrap(factory))
     replay.draw_scenario(loop.scenario)
-    replay.include_in_view(np.zeros(3))
+    replay.include_arm()
     replay.start_recording()
     record = simulate(loop, SHORT)
     replay.finish(record)
@@ -153,3 +154,21 @@ def test_arm_replay_records_the_robot(tmp_path):
 def test_replay_rejects_a_bad_frame_rate():
     with pytest.raises(ValueError, match="frames_per_second"):
         ServoReplay(frames_per_second=0.0)
+
+
+def test_arm_servoing_example(tmp_path, capsys):
+    from tests.test_examples import check_pngs, load_example
+
+    ex = load_example("arm_servoing")
+    assert ex.build_parser().parse_args([]).out == "out/arm_servoing"
+    assert ex.main(["--out", str(tmp_path), "--task", "arm_z_translation"]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["free"]["converged"] and s["arm"]["converged"], s["arm"]["message"]
+    assert s["arm"]["joint_limits_respected"] and s["arm"]["joint_limit_margin_rad"] > 0.1
+    assert s["path_difference"]["path_max_distance_mm"] < 2.0
+    stems = ("joints", "twist", "image_paths", "path_difference")
+    check_pngs(tmp_path, [f"arm_z_translation_{k}.png" for k in stems])
+    html = Path(s["replay_file"])
+    assert html == tmp_path / "arm_z_translation.html" and html.stat().st_size > 1e6
+    assert b"/drake/visualizer" in _decoded_commands(html.read_text(encoding="utf-8"))
+    assert "camera path, arm vs free" in capsys.readouterr().out

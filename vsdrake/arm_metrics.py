@@ -12,11 +12,14 @@ import functools
 
 import numpy as np
 
+from .math.se3 import pose_matrix_from_vector, rotation_angle_between
+
 __all__ = [
     "ArmJointLimits",
     "arm_joint_limits",
     "joint_metrics",
     "record_joint_metrics",
+    "camera_path_difference",
     "JOINT_METRIC_KEYS",
 ]
 
@@ -110,3 +113,35 @@ def record_joint_metrics(record, limits: ArmJointLimits | None = None) -> dict[s
     Raises ``KeyError`` if the record has no ``plant_q`` / ``plant_v`` (not an arm run).
     """
     return joint_metrics(record.extra["plant_q"], record.extra["plant_v"], limits)
+
+
+def camera_path_difference(record_a, record_b) -> dict[str, float]:
+    """How far apart the camera paths of two runs of one task are (e.g. free-flying vs arm).
+
+    Compares the true camera poses ``X_WC_vector`` sample by sample (both records are logged
+    at the same camera rate from t = 0) over their common time span.
+
+    Returns
+    -------
+    dict with ``path_max_distance_mm``, ``path_rms_distance_mm`` (camera centre distance,
+    max and root mean square over time), ``path_max_rotation_deg`` (largest angle between
+    the camera orientations) and ``path_compared_s`` (the common time span).
+    """
+    n = min(len(record_a.t), len(record_b.t))
+    if n == 0 or not np.allclose(record_a.t[:n], record_b.t[:n], atol=1e-9):
+        raise ValueError("camera_path_difference: the records are not sampled at the same times")
+    xa = np.asarray(record_a.X_WC_vector[:n], dtype=float)
+    xb = np.asarray(record_b.X_WC_vector[:n], dtype=float)
+    d = np.linalg.norm(xa[:, 4:7] - xb[:, 4:7], axis=1)
+    rot = [
+        rotation_angle_between(
+            pose_matrix_from_vector(a)[:3, :3], pose_matrix_from_vector(b)[:3, :3]
+        )
+        for a, b in zip(xa, xb, strict=True)
+    ]
+    return {
+        "path_max_distance_mm": 1e3 * float(np.max(d)),
+        "path_rms_distance_mm": 1e3 * float(np.sqrt(np.mean(d**2))),
+        "path_max_rotation_deg": float(np.rad2deg(np.max(rot))),
+        "path_compared_s": float(record_a.t[n - 1]),
+    }

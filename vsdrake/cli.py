@@ -105,7 +105,7 @@ def cmd_plan(args) -> int:
         print(f"  {p['name']}: {line} {p.get('duration_s', float('nan')):.2f} s"
               + (f"  warnings: {p['warnings']}" if p["warnings"] else ""))
     if args.figures:
-        from .plotting import save_plan_figures
+        from .figures import save_plan_figures
 
         for path in save_plan_figures(suite, plans, args.figures):
             print(f"  figure {path}")

@@ -165,7 +165,7 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
         if replay is not None:
             replay.draw_scenario(loop.scenario)
             if config.plant == "arm":
-                replay.include_in_view(np.zeros(3))  # the arm's base (ArmConfig.X_WB = I)
+                replay.include_arm()  # default ArmConfig: base at the world origin
             replay.start_recording()
         record = simulate(loop, config.options)
         result = compute_metrics(record)
@@ -182,7 +182,7 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
             path = Path(config.save_logs) / f"{task.name}_{config.method}.npz"
             result["log_file"] = str(save_record(record, path))
         if config.plots:
-            from .plotting import save_run_figures
+            from .figures import save_run_figures
 
             result["plot_files"] = [str(p) for p in save_run_figures(record, config.plots)]
         extra = getattr(loop, "extra_metrics", None)

@@ -26,16 +26,11 @@ malformed file raises :class:`TaskFileError` naming the task and the key, e.g.
 from __future__ import annotations
 
 import contextlib
-import copy
 import dataclasses
-import json
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from vsdrake.math import projection, se3
 
@@ -47,9 +42,6 @@ __all__ = [
     "TaskSuite",
     "Views",
     "default_auxiliary_offset_C",
-    "dump_tasks",
-    "load_tasks",
-    "save_tasks",
     "started_outside_image",
     "synthesize_views",
 ]
@@ -327,146 +319,6 @@ class TaskSuite(_Equal):
         return len(self.tasks)
 
 
-def _task_from_dict(d: Any, index: int) -> Task:
-    if not isinstance(d, dict):
-        raise TaskFileError(f"task {index}: expected an object, got {type(d).__name__}")
-    if "name" not in d:
-        raise TaskFileError(f"task {index}: name: missing")
-    name = d["name"]
-    if not isinstance(name, str) or not name:
-        raise TaskFileError(f"task {index}: name: must be a non-empty string, got {name!r}")
-    label = f"task {name!r}"
-    for key in ("X_OC_initial", "X_OC_desired"):
-        if key not in d:
-            raise TaskFileError(f"{label}: {key}: missing")
-    camera = None
-    if d.get("camera") is not None:
-        with _context(f"{label}: camera"):
-            camera = CameraModel.from_dict(d["camera"])
-    return Task(
-        name=name,
-        X_OC_initial=d["X_OC_initial"],
-        X_OC_desired=d["X_OC_desired"],
-        auxiliary_offset_C=d.get("auxiliary_offset_C"),
-        X_WO=d.get("X_WO"),
-        camera=camera,
-        extra={k: copy.deepcopy(v) for k, v in d.items() if k not in _TASK_KEYS},
-    )
-
-
-def _suite_from_dict(d: Any) -> TaskSuite:
-    if not isinstance(d, dict):
-        raise TaskFileError(f"top level: expected an object, got {type(d).__name__}")
-    for key in ("camera", "target", "tasks"):
-        if key not in d:
-            raise TaskFileError(f"{key}: missing")
-    with _context("camera"):
-        camera = CameraModel.from_dict(d["camera"])
-    target = d["target"]
-    if not isinstance(target, dict) or "points_O" not in target:
-        raise TaskFileError("target: points_O: missing")
-    if set(target) != {"points_O"}:
-        raise TaskFileError(f"target: unknown key(s) {sorted(set(target) - {'points_O'})}")
-    if not isinstance(d["tasks"], list):
-        raise TaskFileError(f"tasks: expected a list, got {type(d['tasks']).__name__}")
-    tasks = [_task_from_dict(t, i) for i, t in enumerate(d["tasks"])]
-    meta = d.get("meta", {})
-    if meta is None:
-        meta = {}
-    return TaskSuite(
-        camera=camera,
-        points_O=target["points_O"],
-        tasks=tuple(tasks),
-        meta=copy.deepcopy(meta),
-        extra={k: copy.deepcopy(v) for k, v in d.items() if k not in _TOP_KEYS},
-    )
-
-
-def _format(path: Path) -> str:
-    ext = path.suffix.lower()
-    if ext == ".json":
-        return "json"
-    if ext in (".yaml", ".yml"):
-        return "yaml"
-    raise TaskFileError(f"{path}: unknown task file extension {ext!r} (use .json, .yaml, .yml)")
-
-
-def load_tasks(source: str | os.PathLike | dict) -> TaskSuite:
-    """Load and validate a task file (``.json``, ``.yaml``, ``.yml``) or an already-parsed dict.
-
-    Raises
-    ------
-    TaskFileError
-        On any malformed content; the message names the task and the key (and the file).
-    """
-    if isinstance(source, dict):
-        return _suite_from_dict(source)
-    path = Path(source)
-    fmt = _format(path)
-    with _context(str(path)):
-        try:
-            text = path.read_text(encoding="utf-8")
-            data = json.loads(text) if fmt == "json" else yaml.safe_load(text)
-        except (OSError, yaml.YAMLError, json.JSONDecodeError) as e:
-            raise ValueError(f"cannot read or parse: {e}") from None
-        return _suite_from_dict(data)
-
-
-def dump_tasks(suite: TaskSuite) -> dict:
-    """The suite as a JSON/YAML-ready dict (defaults resolved; ``X_WO``/``camera`` if set)."""
-    tasks = []
-    for t in suite.tasks:
-        d = {
-            "name": t.name,
-            "X_OC_initial": t.X_OC_initial.tolist(),
-            "X_OC_desired": t.X_OC_desired.tolist(),
-            "auxiliary_offset_C": t.auxiliary_offset_C.tolist(),
-        }
-        if t.X_WO is not None:
-            d["X_WO"] = t.X_WO.tolist()
-        if t.camera is not None:
-            d["camera"] = t.camera.to_dict()
-        d.update(copy.deepcopy(t.extra))
-        tasks.append(d)
-    out = {
-        "camera": suite.camera.to_dict(),
-        "target": {"points_O": suite.points_O.tolist()},
-        "tasks": tasks,
-    }
-    if suite.meta:
-        out["meta"] = copy.deepcopy(suite.meta)
-    out.update(copy.deepcopy(suite.extra))
-    return out
-
-
-def _is_leaf(x: Any) -> bool:
-    return x is None or isinstance(x, (bool, int, float, str))
-
-
-def _json_text(obj: Any, level: int = 0) -> str:
-    """Indented JSON with lists of scalars (matrix rows, vectors) kept on one line."""
-    pad, end = "  " * (level + 1), "  " * level
-    if isinstance(obj, dict) and obj:
-        items = [f"{pad}{json.dumps(k)}: {_json_text(v, level + 1)}" for k, v in obj.items()]
-        return "{\n" + ",\n".join(items) + "\n" + end + "}"
-    if isinstance(obj, list) and obj and not all(map(_is_leaf, obj)):
-        items = [pad + _json_text(v, level + 1) for v in obj]
-        return "[\n" + ",\n".join(items) + "\n" + end + "]"
-    return json.dumps(obj, allow_nan=False)
-
-
-def save_tasks(suite: TaskSuite, path: str | os.PathLike) -> Path:
-    """Write ``dump_tasks(suite)`` as JSON or YAML (by extension); returns the path."""
-    path = Path(path)
-    data = dump_tasks(suite)
-    if _format(path) == "json":
-        text = _json_text(data) + "\n"
-    else:
-        text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
 @dataclass(frozen=True, eq=False)
 class Views(_Equal):
     """Synthesised images of the target: (N, 2) image points each, in K's coordinates."""
@@ -496,3 +348,12 @@ def started_outside_image(suite: TaskSuite, task: Task) -> bool:
     cam = suite.camera_for(task)
     p = projection.project(cam.K, projection.points_in_camera(task.X_OC_initial, suite.points_O))
     return not bool(np.all(projection.inside_bounds(p, cam.image_bounds)))
+
+
+def __getattr__(name: str):
+    """``load_tasks``, ``dump_tasks`` and ``save_tasks`` live in :mod:`vsdrake.taskfile`."""
+    if name in ("load_tasks", "dump_tasks", "save_tasks"):
+        from . import taskfile
+
+        return getattr(taskfile, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

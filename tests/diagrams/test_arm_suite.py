@@ -13,8 +13,8 @@ from pydrake.systems.framework import PortDataType
 from diagrams.arm_plant import make_arm_camera_plant
 from diagrams.camera_plants import make_free_flying_camera
 from vsdrake.analysis import compute_metrics
-from vsdrake.arm_metrics import JOINT_METRIC_KEYS, record_joint_metrics
-from vsdrake.math.se3 import pose_matrix_from_vector, rotation_angle_between
+from vsdrake.arm_metrics import JOINT_METRIC_KEYS, camera_path_difference, record_joint_metrics
+from vsdrake.math.se3 import rotation_angle_between
 from vsdrake.runner import RunConfig, build_loop, run_task
 from vsdrake.simulation import simulate
 from vsdrake.suites import ARM_TARGET_X_WO, builtin_suite
@@ -76,21 +76,6 @@ def runs() -> dict[str, dict]:
     return out
 
 
-def path_difference(free, arm) -> tuple[float, float, float]:
-    """Max and RMS camera-position distance [mm] and max rotation difference [deg] between
-    two runs, sample by sample over their common time span."""
-    n = min(len(free.t), len(arm.t))
-    np.testing.assert_allclose(free.t[:n], arm.t[:n], atol=1e-9)
-    d = np.linalg.norm(free.X_WC_vector[:n, 4:] - arm.X_WC_vector[:n, 4:], axis=1)
-    rot = [
-        rotation_angle_between(
-            pose_matrix_from_vector(a)[:3, :3], pose_matrix_from_vector(b)[:3, :3]
-        )
-        for a, b in zip(free.X_WC_vector[:n], arm.X_WC_vector[:n], strict=True)
-    ]
-    return 1e3 * float(d.max()), 1e3 * float(np.sqrt(np.mean(d**2))), float(np.rad2deg(max(rot)))
-
-
 @pytest.mark.parametrize("name", [t.name for t in SUITE.tasks])
 def test_planned_method_converges_on_the_arm_within_joint_limits(runs, name):
     arm = runs[name]["arm"]
@@ -108,8 +93,11 @@ def test_planned_method_converges_on_the_arm_within_joint_limits(runs, name):
 def test_free_and_arm_runs_follow_the_same_camera_path(runs, name):
     free, arm = runs[name]["free"], runs[name]["arm"]
     assert compute_metrics(free)["status"] == "converged"
-    d_max, d_rms, rot_max = path_difference(free, arm)
-    assert d_max < PATH_MAX_MM and d_rms < PATH_RMS_MM and rot_max < PATH_ROTATION_DEG
+    diff = camera_path_difference(free, arm)
+    assert diff["path_compared_s"] > 5.0  # both runs last the plan's duration at least
+    assert diff["path_max_distance_mm"] < PATH_MAX_MM
+    assert diff["path_rms_distance_mm"] < PATH_RMS_MM
+    assert diff["path_max_rotation_deg"] < PATH_ROTATION_DEG
 
 
 def test_run_task_on_the_arm_reports_joint_metrics():

@@ -1,0 +1,213 @@
+"""Planned IBVS with the camera on a 6-joint arm, compared with the free-flying camera.
+
+A task of ``builtin_suite("arm")`` (default ``arm_sim1_scaled``, the paper's Simulation 1
+scaled by 0.15 to fit the arm's workspace) is servoed by the same planned-IBVS loop on two
+camera plants: the free-flying camera (ideal kinematics) and the camera on the arm
+(``MultibodyPlant`` with PD-controlled joints, driven by differential IK; see
+:mod:`diagrams.arm_plant`). The arm run is replayed in 3D with Drake's Meshcat (target,
+camera frustum, planned and real camera paths, the robot) and saved as a self-contained HTML
+file. Writes ``<task>_joints.png`` (joint angles and speeds with the limits),
+``<task>_twist.png`` (camera twist), ``<task>_image_paths.png`` (both plants),
+``<task>_path_difference.png`` (free vs arm camera path), ``<task>.html`` and
+``summary.json``::
+
+    python examples/arm_servoing.py --out out/arm_servoing
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from diagrams.arm_plant import arm_task_setup
+from diagrams.replay import ServoReplay
+from diagrams.servo_loops import build_planned_ibvs
+from vsdrake.analysis import SimulationRecord, compute_metrics
+from vsdrake.arm_metrics import arm_joint_limits, camera_path_difference, record_joint_metrics
+from vsdrake.math.servo import ControllerConfig
+from vsdrake.plotting import (
+    DPI,
+    plot_angular_velocity,
+    plot_image_trajectories,
+    plot_linear_velocity,
+)
+from vsdrake.scenario import scenario_from_task
+from vsdrake.simulation import RunOptions, simulate
+from vsdrake.suites import builtin_suite
+
+NAME = "arm_servoing"
+METRIC_KEYS = (
+    "status",
+    "converged",
+    "message",
+    "final_position_error_m",
+    "final_rotation_error_deg",
+    "sim_time_s",
+    "time_to_converge_s",
+    "plan_variant",
+    "plan_duration_s",
+    "peak_linear_speed_mps",
+    "peak_angular_speed_radps",
+    "left_image",
+)
+
+
+def _jsonable(x):
+    """Non-finite floats -> None (strict JSON)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+def run(args) -> tuple[dict[str, SimulationRecord], ServoReplay | None]:
+    """Simulate the task on both plants; the arm run is recorded into a replay (unless
+    ``--no-meshcat``). Returns ``({"free": record, "arm": record}, replay)``."""
+    suite = builtin_suite("arm")
+    task = suite.task(args.task)
+    config = ControllerConfig(gain=args.gain)
+    options = RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time)
+    replay = None if args.no_meshcat else ServoReplay()
+    factory, X_WO = arm_task_setup(task, meshcat=None if replay is None else replay.meshcat)
+    scenario = scenario_from_task(suite, task, X_WO=X_WO)
+    records = {"free": simulate(build_planned_ibvs(scenario, config), options)}
+    if replay is not None:
+        factory = replay.wrap(factory)
+    loop = build_planned_ibvs(scenario, config, camera_plant_factory=factory)
+    if replay is not None:
+        replay.draw_scenario(scenario)
+        replay.include_arm()
+        replay.start_recording()
+    records["arm"] = simulate(loop, options)
+    if replay is not None:
+        replay.finish(records["arm"])
+    return records, replay
+
+
+def _plot_joints(ax_q, ax_v, record: SimulationRecord) -> None:
+    limits = arm_joint_limits()
+    t, q, v = record.t, record.extra["plant_q"], record.extra["plant_v"]
+    for j in range(q.shape[1]):
+        ax_q.plot(t, q[:, j], color=f"C{j}", label=f"q{j + 1}")
+        ax_v.plot(t, v[:, j], color=f"C{j}", label=f"q{j + 1}")
+    for ax, lim, unit in ((ax_q, limits.upper, "rad"), (ax_v, limits.speed, "rad/s")):
+        for value in np.unique(lim):
+            for sign in (1.0, -1.0):
+                ax.plot(t[[0, -1]], [sign * value] * 2, "k:", lw=0.8)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"[{unit}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(ncol=3, fontsize="small")
+    ax_q.set_title("joint angles (dotted: limits, elbow +-pi, others +-2 pi)")
+    ax_v.set_title("joint speeds (dotted: speed limit)")
+
+
+def save_figures(records: dict[str, SimulationRecord], out: Path, task: str) -> list[Path]:
+    paths = []
+    arm = records["arm"]
+    fig = Figure(figsize=(12, 4.5), layout="constrained")
+    _plot_joints(*fig.subplots(1, 2), arm)
+    fig.suptitle(f"{task}: the arm's joints")
+    paths.append(out / f"{task}_joints.png")
+    fig.savefig(paths[-1], dpi=DPI)
+
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    a, b = fig.subplots(1, 2)
+    plot_linear_velocity(a, arm, "translational velocity")
+    plot_angular_velocity(b, arm, "angular velocity")
+    fig.suptitle(f"{task}: commanded camera twist on the arm (camera frame)")
+    paths.append(out / f"{task}_twist.png")
+    fig.savefig(paths[-1], dpi=DPI)
+
+    fig = Figure(figsize=(12, 5.8), layout="constrained")
+    for ax, plant in zip(fig.subplots(1, 2), ("free", "arm"), strict=True):
+        plot_image_trajectories(ax, records[plant], title=f"{plant} camera")
+    fig.suptitle(f"{task}: image trajectories (dashed: planned)")
+    paths.append(out / f"{task}_image_paths.png")
+    fig.savefig(paths[-1], dpi=DPI)
+
+    free = records["free"]
+    n = min(len(free.t), len(arm.t))
+    d = np.linalg.norm(free.X_WC_vector[:n, 4:] - arm.X_WC_vector[:n, 4:], axis=1)
+    fig = Figure(figsize=(6.5, 4.0), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(free.t[:n], 1e3 * d)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[mm]")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"{task}: camera position, arm minus free-flying")
+    paths.append(out / f"{task}_path_difference.png")
+    fig.savefig(paths[-1], dpi=DPI)
+    return paths
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default=f"out/{NAME}", help="directory for figures and summary")
+    p.add_argument("--task", default="arm_sim1_scaled", help="task of builtin_suite('arm')")
+    p.add_argument(
+        "--meshcat", default=None, metavar="FILE", help="replay HTML file (default OUT/TASK.html)"
+    )
+    p.add_argument("--no-meshcat", action="store_true", help="no 3D replay")
+    p.add_argument(
+        "--settle-time",
+        type=float,
+        default=RunOptions().settle_time_s,
+        help="simulated time after the plan [s]",
+    )
+    p.add_argument("--max-time", type=float, default=None, help="limit of simulated time [s]")
+    p.add_argument("--gain", type=float, default=ControllerConfig().gain, help="k [1/s]")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    records, replay = run(args)
+    summary: dict = {"example": NAME, "task": args.task}
+    for plant, rec in records.items():
+        metrics = compute_metrics(rec)
+        summary[plant] = {k: metrics[k] for k in METRIC_KEYS}
+    summary["arm"].update(record_joint_metrics(records["arm"]))
+    summary["path_difference"] = camera_path_difference(records["free"], records["arm"])
+    summary["figures"] = [str(p) for p in save_figures(records, out, args.task)]
+    if replay is not None:
+        html = replay.save_html(args.meshcat or out / f"{args.task}.html")
+        summary["replay_file"] = str(html)
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    arm, diff = summary["arm"], summary["path_difference"]
+    for plant in ("free", "arm"):
+        s = summary[plant]
+        print(
+            f"{plant}: {s['status']} after {s['sim_time_s']:.1f} s: final error "
+            f"{s['final_position_error_m']:.2e} m, {s['final_rotation_error_deg']:.2e} deg"
+        )
+    print(
+        f"arm joints: limit margin {arm['joint_limit_margin_rad']:.3f} rad, peak speed "
+        f"{arm['peak_joint_speed_radps']:.3f} rad/s ({100 * arm['peak_joint_speed_ratio']:.0f}%"
+        f" of the limit)"
+    )
+    print(
+        f"camera path, arm vs free: max {diff['path_max_distance_mm']:.3f} mm, RMS "
+        f"{diff['path_rms_distance_mm']:.3f} mm, {diff['path_max_rotation_deg']:.4f} deg"
+    )
+    for f in summary["figures"]:
+        print(f"figure {f}")
+    if "replay_file" in summary:
+        print(f"replay {summary['replay_file']}")
+    print(f"summary {out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
