@@ -349,7 +349,13 @@ def make_arm_camera_plant(
     return diagram
 
 
-def arm_task_setup(task, config: ArmConfig | None = None, *, meshcat: Meshcat | None = None):
+def arm_task_setup(
+    task,
+    config: ArmConfig | None = None,
+    *,
+    meshcat: Meshcat | None = None,
+    path_O: list[np.ndarray] | None = None,
+):
     """Camera-plant factory and target pose for running ``task`` with the arm.
 
     Parameters
@@ -360,6 +366,9 @@ def arm_task_setup(task, config: ArmConfig | None = None, *, meshcat: Meshcat | 
     config : ArmConfig or None (defaults).
     meshcat : if given, the plants the factory builds draw the arm into it
         (``MeshcatVisualizer``; see :mod:`diagrams.replay`).
+    path_O : camera poses ``X_OC`` (4, 4) the camera passes through between the initial and
+        desired poses, e.g. samples of the planned path; the default target placement makes
+        the arm reach them too (without them: the straight path). Unused if ``task.X_WO``.
 
     Returns
     -------
@@ -371,7 +380,8 @@ def arm_task_setup(task, config: ArmConfig | None = None, *, meshcat: Meshcat | 
     X_WO = task.X_WO
     if X_WO is None:
         try:
-            X_WO = place_target([task.X_OC_initial, task.X_OC_desired], config)
+            poses = [task.X_OC_initial, *(path_O or []), task.X_OC_desired]
+            X_WO = place_target(poses, config, samples=3 if path_O is None else 1)
         except UnreachableError as err:
             raise UnreachableError(f"task {task.name!r}: {err}") from None
     factory = functools.partial(make_arm_camera_plant, config=config, meshcat=meshcat)

@@ -20,6 +20,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 
+from vsdrake.math.decomposition import decompose_with_auxiliary
 from vsdrake.math.plan_images import plan_from_images
 from vsdrake.math.planning import ImagePlan, PlanLimits
 from vsdrake.math.servo import ControllerConfig, ServoModel
@@ -35,6 +36,7 @@ __all__ = [
     "build_planned_ibvs",
     "build_classical_ibvs",
     "plan_limits_for",
+    "plan_scenario",
     "LOGGED_SIGNALS",
 ]
 
@@ -83,6 +85,16 @@ def plan_limits_for(config: ControllerConfig, duration_s: float | None = None) -
         distance_guess_m=config.distance_guess_m,
         duration_s=duration_s,
     )
+
+
+def plan_scenario(scenario: Scenario, config: ControllerConfig, *, duration_s=None,
+                  policy: str = "margin"):
+    """Plan from what the scenario's camera sees (images, believed K): ``(plan, decomposition)``,
+    timed for the controller's velocity bounds and distance guess."""
+    meas = scenario.measurements
+    return plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
+                            image_bounds=meas.image_bounds, policy=policy,
+                            limits=plan_limits_for(config, duration_s))
 
 
 def _wire(builder, method, scenario, config, reference, model, plant_factory, extra):
@@ -139,15 +151,7 @@ def build_planned_ibvs(
     """
     config = config or ControllerConfig()
     meas = scenario.measurements
-    plan, dec = plan_from_images(
-        meas.K,
-        meas.p_initial,
-        meas.p_desired,
-        meas.p_auxiliary,
-        image_bounds=meas.image_bounds,
-        limits=plan_limits_for(config, duration_s),
-        policy=policy,
-    )
+    plan, dec = plan_scenario(scenario, config, duration_s=duration_s, policy=policy)
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     planner = builder.AddNamedSystem("planner", ImageTrajectoryPlanner(plan, config.period_s))
@@ -186,9 +190,8 @@ def build_classical_ibvs(
     """
     config = config or ControllerConfig()
     meas = scenario.measurements
-    _, dec = plan_from_images(
-        meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary, limits=plan_limits_for(config)
-    )
+    # the homography only (no plan: classical IBVS must not depend on a feasible plan)
+    dec = decompose_with_auxiliary(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary)
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     n2 = meas.p_desired.size

@@ -90,6 +90,39 @@ def replay_path(template: str | Path, task_name: str) -> Path:
     return template.with_name(f"{template.stem}_{task_name}{template.suffix or '.html'}")
 
 
+def _planned_path_O(
+    suite: TaskSuite, task: Task, config: RunConfig, samples: int = 12
+) -> list[np.ndarray] | None:
+    """Camera poses ``X_OC`` along the task's planned path at the true scale (None if the
+    planning fails; the loop builder then reports why). Used only to place the target in the
+    arm's world when the task has no ``X_WO`` (a set-up decision, so ground truth is fine)."""
+    from diagrams.servo_loops import plan_limits_for
+
+    from .analysis import plane_distance
+    from .math.plan_images import plan_from_images
+    from .math.se3 import pose
+    from .scenario import scenario_from_task
+
+    meas = scenario_from_task(suite, task).measurements
+    try:
+        plan, _ = plan_from_images(
+            meas.K,
+            meas.p_initial,
+            meas.p_desired,
+            meas.p_auxiliary,
+            image_bounds=meas.image_bounds,
+            policy=config.policy,
+            limits=plan_limits_for(config.controller, config.duration_s),
+        )
+    except ValueError:
+        return None
+    ref = plan.sample(np.linspace(0.0, plan.duration_s, samples + 2)[1:-1])
+    d_i = plane_distance(task.X_OC_initial, suite.points_O)
+    return [
+        task.X_OC_initial @ pose(R, d_i * p) for R, p in zip(ref.R_d, ref.p_d_scaled, strict=True)
+    ]
+
+
 def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
     """Scenario and closed loop of one task (raises on bad input).
 
@@ -105,7 +138,11 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
     if config.plant == "arm":
         from diagrams.arm_plant import arm_task_setup
 
-        factory, X_WO = arm_task_setup(task, meshcat=None if replay is None else replay.meshcat)
+        path = None
+        if task.X_WO is None and config.method == "planned":
+            path = _planned_path_O(suite, task, config)
+        meshcat = None if replay is None else replay.meshcat
+        factory, X_WO = arm_task_setup(task, meshcat=meshcat, path_O=path)
     if replay is not None:
         factory = replay.wrap(factory)
     sc = scenario_from_task(
@@ -196,9 +233,8 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
 
 def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 200) -> dict:
     """Plan one task from its synthesised images; the ``plans`` entry of ``vsdrake plan``."""
-    from diagrams.servo_loops import plan_limits_for
+    from diagrams.servo_loops import plan_scenario
 
-    from .math.plan_images import plan_from_images
     from .scenario import scenario_from_task
 
     sc = scenario_from_task(
@@ -208,15 +244,8 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
         seed=config.seed,
         K_believed=_believed_K(suite.camera_for(task).K, config.focal_error),
     )
-    meas = sc.measurements
-    plan, dec = plan_from_images(
-        meas.K,
-        meas.p_initial,
-        meas.p_desired,
-        meas.p_auxiliary,
-        image_bounds=meas.image_bounds,
-        policy=config.policy,
-        limits=plan_limits_for(config.controller, config.duration_s),
+    plan, dec = plan_scenario(
+        sc, config.controller, duration_s=config.duration_s, policy=config.policy
     )
     ref = plan.sample(np.linspace(0.0, plan.duration_s, samples))
     return {
