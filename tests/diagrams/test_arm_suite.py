@@ -14,10 +14,11 @@ from diagrams.arm_plant import make_arm_camera_plant
 from diagrams.camera_plants import make_free_flying_camera
 from vsdrake.analysis import compute_metrics
 from vsdrake.arm_metrics import JOINT_METRIC_KEYS, camera_path_difference, record_joint_metrics
+from vsdrake.arm_tasks import ARM_TARGET_X_WO
 from vsdrake.math.se3 import rotation_angle_between
 from vsdrake.runner import RunConfig, build_loop, run_task
 from vsdrake.simulation import simulate
-from vsdrake.suites import ARM_TARGET_X_WO, builtin_suite
+from vsdrake.suites import builtin_suite
 from vsdrake.tasks import Task, TaskSuite
 
 SUITE = builtin_suite("arm")
@@ -122,3 +123,20 @@ def test_unreachable_task_is_reported_not_raised():
     r = run_task(suite, "too_far", RunConfig(plant="arm"))
     assert r["status"] == "error" and not r["converged"]
     assert r["message"].startswith("UnreachableError: the arm cannot reach the camera pose")
+
+
+def test_default_target_placement_keeps_the_planned_path_in_reach():
+    """Without ``X_WO`` the target is placed so that the arm reaches the *planned* path: for
+    the paper's Simulation 1 scaled by 0.2 a placement checked on the straight path only let
+    the helix run through the shoulder singularity (target lost at t = 11 s)."""
+    paper = builtin_suite("paper")
+    sim1 = paper.task("paper_sim1")
+    scaled = []
+    for X in (sim1.X_OC_initial, sim1.X_OC_desired):
+        X = np.array(X)
+        X[:3, 3] *= 0.2
+        scaled.append(X)
+    suite = TaskSuite(paper.camera, 0.2 * paper.points_O, (Task("sim1_x0.2", *scaled),))
+    r = run_task(suite, "sim1_x0.2", RunConfig(plant="arm"))
+    assert r["status"] == "converged", r["message"]
+    assert r["joint_limits_respected"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from ..math.projection import (
     camera_image,
@@ -61,6 +61,13 @@ class CameraProjection(LeafSystem):
         self._noise_std, self._seed, self._period = float(noise_std), int(seed), float(period_s)
         n = len(P)
         self._pose = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        # the points in the camera frame, computed once per pose and shared by the outputs
+        self._p_C = self.DeclareCacheEntry(
+            "p_C",
+            ValueProducer(allocate=AbstractValue.Make(np.zeros((n, 3))).Clone,
+                          calc=self._calc_points_C),
+            {self._pose.ticket()},
+        )
         self.DeclareVectorOutputPort("features", 2 * n, self._calc_features)
         self.DeclareVectorOutputPort("depth", n, self._calc_depth)
         self.DeclareVectorOutputPort("visible", n, self._calc_visible)
@@ -69,8 +76,12 @@ class CameraProjection(LeafSystem):
     def num_points(self) -> int:
         return self._P_W.shape[0]
 
+    def _calc_points_C(self, context, value) -> None:
+        X_CW = self._pose.Eval(context).InvertAndCompose(self._identity)
+        value.set_value(X_CW.multiply(self._P_W_T).T)
+
     def _points_C(self, context) -> np.ndarray:
-        return self._pose.Eval(context).InvertAndCompose(self._identity).multiply(self._P_W_T).T
+        return self._p_C.Eval(context)
 
     def _calc_features(self, context, output):
         p = camera_image(self._K, self._points_C(context)).ravel()
