@@ -18,8 +18,6 @@ depth-estimate errors, image and 3D trajectories; see
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from pathlib import Path
 
@@ -28,6 +26,7 @@ import numpy as np
 from diagrams.servo_loops import build_planned_ibvs
 from vsdrake.analysis import compute_metrics, plane_distance
 from vsdrake.figures import save_run_figures
+from vsdrake.jsonio import dumps
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
 from vsdrake.scenario import scenario_from_task
 from vsdrake.simulation import RunOptions, simulate
@@ -52,17 +51,6 @@ METRIC_KEYS = (
     "peak_linear_speed_mps",
     "peak_angular_speed_radps",
 )
-
-
-def _jsonable(x):
-    """Non-finite floats -> None (strict JSON)."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    return x
 
 
 def depth_error_at(record, t: float) -> float:
@@ -137,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         "depth_mode": args.depth_mode,
         "runs": runs,
     }
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    (out / "summary.json").write_text(dumps(summary, indent=1))
     for r in runs:
         print(
             f"{r['name']}: {r['status']} (plan '{r['plan_variant']}', "

@@ -20,8 +20,6 @@ classical run uses an unbounded sensor (``on_leave_image="continue"``) and stops
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from pathlib import Path
 
@@ -30,6 +28,7 @@ from matplotlib.figure import Figure
 
 from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
 from vsdrake.analysis import compute_metrics
+from vsdrake.jsonio import dumps
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.plotting import (
     DPI,
@@ -62,17 +61,6 @@ METRIC_KEYS = (
     "peak_linear_speed_mps",
     "peak_angular_speed_radps",
 )
-
-
-def _jsonable(x):
-    """Non-finite floats -> None (strict JSON)."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    return x
 
 
 def run_both(args) -> dict:
@@ -159,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
             "min_rotation_error_deg": float(np.min(rotation_error_deg(rec))),
         }
     summary["figures"] = [str(p) for p in save_figures(records, out)]
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    (out / "summary.json").write_text(dumps(summary, indent=1))
     for m in METHODS:
         s = summary[m]
         print(

@@ -11,7 +11,6 @@ import numpy as np
 
 from vsdrake.math import se3
 from vsdrake.suites import (
-    _PAPER,
     DEFAULT_CAMERA,
     PAPER_CAMERA,
     canonical_suite,
@@ -26,8 +25,8 @@ __all__ = ["ARM_TARGET_X_WO", "arm_suite"]
 #: down at it) on a 0.1 m riser, 0.5 m in front of the arm base along ``x_W``, its x axis along
 #: ``-y_W``. Chosen so that every task's camera path stays well inside the arm's workspace
 #: (IK along the free-flying path: smallest singular value of the camera Jacobian >= 0.08,
-#: joint-limit margin >= 0.4 rad) and that the real runs converge (``tests/diagrams/
-#: test_arm_suite.py``).
+#: joint-limit margin >= 0.4 rad) and that the real runs converge with joint-limit margins
+#: >= 0.27 rad (``tests/diagrams/test_arm_suite.py``).
 ARM_TARGET_X_WO = se3.pose(  # = Rz(-90 deg) Rx(180 deg), written exactly
     np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]), [0.5, 0.0, 0.1]
 )
@@ -55,7 +54,8 @@ def arm_suite() -> TaskSuite:
     * ``arm_z_translation``, ``arm_orbit_x_45``, ``arm_visp_tutorial``,
       ``arm_lateral_shift``: the canonical suite's motions scaled by 0.3.
     """
-    paper = paper_suite().task("paper_sim1")
+    paper_file = paper_suite()
+    paper = paper_file.task("paper_sim1")
     s = _ARM_PAPER_SCALE
     tasks = [
         Task(
@@ -66,7 +66,7 @@ def arm_suite() -> TaskSuite:
             camera=PAPER_CAMERA,
             extra={
                 "description": f"paper Simulation 1 with translations and target x {s}",
-                "source": f"{_PAPER}, Simulation 1",
+                "source": f"{paper_file.meta['source']}, Simulation 1",
             },
         )
     ]

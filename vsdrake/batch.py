@@ -62,9 +62,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from .analysis import task_geometry
+from .jsonio import dumps, write_json
 from .runner import RunConfig, run_task
 from .tasks import Task, TaskSuite
 
@@ -108,14 +107,6 @@ def read_stream(path: str | os.PathLike) -> dict[str, dict]:
             continue
         found[entry["name"]] = entry
     return found
-
-
-def _jsonable(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(f"not JSON-serialisable: {type(x).__name__}")
 
 
 def _error_result(
@@ -208,7 +199,7 @@ class _Sink:
         self.file.close()
 
     def add(self, result: dict) -> None:
-        line = json.dumps(result, default=_jsonable, allow_nan=True)
+        line = dumps(result)
         self.file.write(line + "\n")
         self.file.flush()
         os.fsync(self.file.fileno())
@@ -385,8 +376,5 @@ def run_suite(
                 _schedule(suite, todo, config, task_fn, sink, new, ex, max_in_flight or slots)
         known = sink.known
     results = [known[name] for name in suite.names]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(json.dumps({"results": results}, indent=1, allow_nan=True), encoding="utf-8")
-    tmp.replace(out)
+    write_json(out, {"results": results})
     return results

@@ -7,7 +7,6 @@ and the ratios compare numbers measured in the same run, interleaved.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import statistics
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .jsonio import write_json
 from .math.servo import ControllerConfig
 from .scenario import scenario_from_task
 from .simulation import RunOptions, simulate
@@ -127,9 +127,7 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
     if throughput_tasks > 0:
         result["throughput_planned"] = _throughput(throughput_tasks, workers, "planned")
     if out is not None:
-        path = Path(out)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result, indent=1))
+        write_json(out, result)
     return result
 
 

@@ -3,27 +3,17 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import sys
-from pathlib import Path
 
+from .jsonio import write_json
 from .math.servo import DEPTH_MODES, ControllerConfig
 from .runner import METHODS, PLANTS, RunConfig, plan_task
 from .simulation import RunOptions
 from .tasks import TaskFileError, load_tasks
 
 log = logging.getLogger("vsdrake")
-
-
-def _write_json(path: str | Path, obj) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, allow_nan=True))
-    tmp.replace(path)
-    return path
 
 
 def add_controller_arguments(p: argparse.ArgumentParser) -> None:
@@ -98,7 +88,7 @@ def cmd_plan(args) -> int:
         except ValueError as err:
             log.error("task %s: %s", task.name, err)
             plans.append({"name": task.name, "error": str(err), "warnings": [str(err)]})
-    _write_json(args.out, {"plans": plans})
+    write_json(args.out, {"plans": plans})
     print(f"wrote {len(plans)} plan(s) to {args.out}")
     for p in plans:
         line = p.get("variant", "error")

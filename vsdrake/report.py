@@ -29,6 +29,7 @@ import numpy as np
 
 from .analysis import STATUSES, task_geometry
 from .batch import read_stream
+from .jsonio import json_safe
 from .tasks import load_tasks
 
 __all__ = [
@@ -284,15 +285,6 @@ def plot_success(summary: dict, key: str, path: str | os.PathLike) -> Path:
     return path
 
 
-def _strict_json(x):
-    """``x`` with non-finite floats as ``None`` (strict JSON; an infinite bin edge -> null)."""
-    if isinstance(x, dict):
-        return {k: _strict_json(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_strict_json(v) for v in x]
-    return None if isinstance(x, float) and not math.isfinite(x) else x
-
-
 def write_report(
     results_files: Sequence[str | os.PathLike],
     out_dir: str | os.PathLike,
@@ -315,7 +307,7 @@ def write_report(
     paths["markdown"].write_text(
         markdown_report(summary, [str(p) for p in results_files]), encoding="utf-8"
     )
-    paths["summary"].write_text(json.dumps(_strict_json(summary), indent=1), encoding="utf-8")
+    paths["summary"].write_text(json.dumps(json_safe(summary), indent=1), encoding="utf-8")
     paths["rotation_plot"] = plot_success(
         summary, "by_rotation_deg", out / "success_vs_rotation.png"
     )

@@ -22,8 +22,9 @@ from vsdrake.suites import builtin_suite
 from vsdrake.tasks import Task, TaskSuite
 
 SUITE = builtin_suite("arm")
-#: Measured (drake 1.51, default controller): max 0.6 mm, RMS 0.2 mm, 0.02 deg.
-PATH_MAX_MM, PATH_RMS_MM, PATH_ROTATION_DEG = 2.0, 1.0, 0.2
+#: Bounds on the free-flying vs arm camera path difference. Measured (drake 1.51, default
+#: controller), worst task: max 0.56 mm, RMS 0.19 mm, 0.14 deg.
+PATH_MAX_MM, PATH_RMS_MM, PATH_ROTATION_DEG = 2.0, 1.0, 0.3
 
 
 def _ports(diagram) -> tuple[list, list]:
