@@ -29,6 +29,7 @@ the recorded frames).
 from __future__ import annotations
 
 import logging
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -106,19 +107,25 @@ class CameraFrustumAnimator(LeafSystem):
 
     Parameters
     ----------
-    meshcat : the Meshcat to draw into. path : the scene-tree path to move.
+    meshcat : the Meshcat to draw into; held by a weak reference (a Python system with event
+        callbacks is never freed, and it must not keep a Meshcat server and its port alive),
+        so the caller keeps it alive (:class:`ServoReplay` does); once it is gone the
+        events do nothing.
+    path : the scene-tree path to move.
     period : publish period [s] (use the recording's ``1 / frames_per_second``).
     """
 
     def __init__(self, meshcat: Meshcat, path: str, period: float):
         super().__init__()
-        self._meshcat, self._path = meshcat, path
+        self._meshcat, self._path = weakref.ref(meshcat), path
         self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
 
     def _publish(self, context) -> None:
-        X_WC = self.get_input_port(0).Eval(context)
-        self._meshcat.SetTransform(self._path, X_WC, context.get_time())
+        meshcat = self._meshcat()
+        if meshcat is not None:
+            X_WC = self.get_input_port(0).Eval(context)
+            meshcat.SetTransform(self._path, X_WC, context.get_time())
 
 
 def with_frustum_animator(

@@ -7,9 +7,11 @@ skipped without it. The page is rendered with software WebGL (SwiftShader).
 from __future__ import annotations
 
 import base64
+import gc
 import json
 import re
 import subprocess
+import weakref
 from pathlib import Path
 
 import matplotlib.image
@@ -78,6 +80,13 @@ def _decoded_commands(html: str) -> bytes:
     return b"".join(base64.b64decode(b) for b in blobs)
 
 
+def _animation(html: str) -> bytes:
+    """The ``set_animation`` command (the recording) of a saved replay."""
+    blobs = re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"', html)
+    (animation,) = [c for c in map(base64.b64decode, blobs) if b"set_animation" in c]
+    return animation
+
+
 def screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
     """Render ``html`` in headless Chromium (800 x 600) and return the RGB image (floats)."""
     if not CHROMIUM.exists():
@@ -128,7 +137,7 @@ def test_run_task_saves_a_replay_that_shows_the_scene(tmp_path):
     commands = _decoded_commands(text)
     for path in ("target", "camera", "planned_path", "real_path", "desired_view"):
         assert f"/vsdrake/{path}".encode() in commands
-    assert b"set_animation" in commands
+    assert b"/vsdrake/camera" in _animation(text)  # the frustum moves in the recording
     assert_scene_shows(screenshot(html, tmp_path / "free.png", tmp_path / "profile"))
 
 
@@ -146,8 +155,13 @@ def test_arm_replay_records_the_robot(tmp_path):
     for path in ("/drake/visualizer", "/vsdrake/camera", "/vsdrake/real_path"):
         assert replay.meshcat.HasPath(path), path
     html = replay.save_html(tmp_path / "arm.html")
-    commands = _decoded_commands(html.read_text(encoding="utf-8"))
-    assert b"/drake/visualizer" in commands and b"set_animation" in commands
+    animation = _animation(html.read_text(encoding="utf-8"))
+    assert b"/drake/visualizer" in animation and b"/vsdrake/camera" in animation
+    # the loop's Python systems are never freed; they must not keep the Meshcat server alive
+    alive = weakref.ref(replay.meshcat)
+    del replay, loop, factory
+    gc.collect()
+    assert alive() is None
     assert_scene_shows(screenshot(html, tmp_path / "arm.png", tmp_path / "profile"))
 
 

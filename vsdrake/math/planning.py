@@ -193,20 +193,21 @@ def reference_features(K, m_initial, n_i, w, R_d, p, dp):
     dx_d_ds : (S, N, 2) their derivative with respect to ``s``.
     depth_ratio : (S, N) ``Z_j^d / d_i`` (positive when the point is in front of the camera).
     """
-    S, N = R_d.shape[0], m_initial.shape[0]
     c = m_initial @ n_i  # (N,)
-    Rt = np.ascontiguousarray(np.swapaxes(R_d, 1, 2))
-    Rm = (Rt.reshape(S * 3, 3) @ m_initial.T).reshape(S, 3, N)  # R_d^T m_j
-    Rp = np.einsum("ski,sk->si", R_d, p)  # R_d^T p
-    Rdp = np.einsum("ski,sk->si", R_d, dp)[:, :, None]  # R_d^T dp
-    q = Rm - Rp[:, :, None] * c  # (S, 3, N)
-    w = np.broadcast_to(np.asarray(w, dtype=float), (S, 3))[:, :, None]
-    q0, q1, q2 = q[:, 0], q[:, 1], q[:, 2]
-    dq0 = -(w[:, 1] * q2 - w[:, 2] * q1) - Rdp[:, 0] * c
-    dq1 = -(w[:, 2] * q0 - w[:, 0] * q2) - Rdp[:, 1] * c
-    dq2 = -(w[:, 0] * q1 - w[:, 1] * q0) - Rdp[:, 2] * c
-    mx, my = q0 / q2, q1 / q2
-    dmx, dmy = (dq0 - mx * dq2) / q2, (dq1 - my * dq2) / q2
+    w = np.broadcast_to(np.asarray(w, dtype=float), (R_d.shape[0], 3))
+    q, Rdp = [], []
+    for i in range(3):  # component i of R_d^T (m_j - p c_j): contiguous (S, N) arrays
+        Ri = R_d[:, :, i]
+        q.append(Ri @ m_initial.T - np.einsum("sk,sk->s", Ri, p)[:, None] * c)
+        Rdp.append(np.einsum("sk,sk->s", Ri, dp)[:, None])
+    q0, q1, q2 = q
+    w0, w1, w2 = w[:, 0:1], w[:, 1:2], w[:, 2:3]
+    dq0 = -(w1 * q2 - w2 * q1) - Rdp[0] * c
+    dq1 = -(w2 * q0 - w0 * q2) - Rdp[1] * c
+    dq2 = -(w0 * q1 - w1 * q0) - Rdp[2] * c
+    iz = 1.0 / q2
+    mx, my = q0 * iz, q1 * iz
+    dmx, dmy = (dq0 - mx * dq2) * iz, (dq1 - my * dq2) * iz
     x_d = np.stack([K[0, 0] * mx + K[0, 1] * my + K[0, 2], K[1, 1] * my + K[1, 2]], axis=-1)
     dx = np.stack([K[0, 0] * dmx + K[0, 1] * dmy, K[1, 1] * dmy], axis=-1)
     return x_d, dx, q2 / c
