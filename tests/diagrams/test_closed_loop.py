@@ -159,3 +159,12 @@ def test_saturation_slows_the_reference_instead_of_growing_the_error():
     _, _, clipped = run(PAPER, "paper_sim1", distance_guess_m=0.25 * d, slow_reference=False)
     assert slowed["status"] == "converged"
     assert slowed["max_tracking_error"] < 0.5 * clipped["max_tracking_error"]
+
+
+@pytest.mark.parametrize("name", ["paper_sim1", "paper_sim2"])
+def test_calibration_error_of_five_percent_still_converges(name):
+    """The controller and planner believe a focal length 5% too long; the camera's is true."""
+    from vsdrake.runner import RunConfig, run_task
+
+    result = run_task(PAPER, name, RunConfig(focal_error=0.05))
+    assert result["status"] == "converged", result["message"]
