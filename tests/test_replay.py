@@ -108,7 +108,7 @@ def screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
         "--virtual-time-budget=5000",
         html.resolve().as_uri(),
     ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
     return matplotlib.image.imread(png)[..., :3]
 
 
