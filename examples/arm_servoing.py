@@ -17,8 +17,6 @@ file. Writes ``<task>_joints.png`` (joint angles and speeds with the limits),
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from pathlib import Path
 
@@ -30,6 +28,7 @@ from diagrams.replay import ServoReplay
 from diagrams.servo_loops import build_planned_ibvs
 from vsdrake.analysis import SimulationRecord, compute_metrics
 from vsdrake.arm_metrics import arm_joint_limits, camera_path_difference, record_joint_metrics
+from vsdrake.jsonio import dumps
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.plotting import (
     DPI,
@@ -56,17 +55,6 @@ METRIC_KEYS = (
     "peak_angular_speed_radps",
     "left_image",
 )
-
-
-def _jsonable(x):
-    """Non-finite floats -> None (strict JSON)."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    return x
 
 
 def run(args) -> tuple[dict[str, SimulationRecord], ServoReplay | None]:
@@ -184,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     if replay is not None:
         html = replay.save_html(args.meshcat or out / f"{args.task}.html")
         summary["replay_file"] = str(html)
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    (out / "summary.json").write_text(dumps(summary, indent=1))
     arm, diff = summary["arm"], summary["path_difference"]
     for plant in ("free", "arm"):
         s = summary[plant]

@@ -150,8 +150,18 @@ class _InlineExecutor(Executor):
         return f
 
 
+#: A worker process is replaced after this many tasks: Drake keeps every Python system that
+#: declares event callbacks alive (about 1.3 MB per closed loop), so this bounds the memory of
+#: long batches at the cost of one process start (~0.5 s) per this many tasks.
+TASKS_PER_WORKER_PROCESS = 100
+
+
 def _process_pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        max_tasks_per_child=TASKS_PER_WORKER_PROCESS,
+    )
 
 
 @contextlib.contextmanager
