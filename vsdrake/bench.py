@@ -26,11 +26,15 @@ __all__ = ["run_bench", "machine_description"]
 
 def machine_description() -> dict:
     """What the numbers were measured on."""
-    import pydrake
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
+        drake_version = version("drake")
+    except PackageNotFoundError:
+        drake_version = "unknown"
     info = {"python": platform.python_version(), "platform": platform.platform(),
             "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-            "numpy": np.__version__, "drake": getattr(pydrake, "__version__", "?")}
+            "numpy": np.__version__, "drake": drake_version}
     try:
         model = [ln for ln in Path("/proc/cpuinfo").read_text().splitlines()
                  if ln.startswith("model name")]
