@@ -47,6 +47,7 @@ __all__ = [
     "CameraFrustumAnimator",
     "with_frustum_animator",
     "ServoReplay",
+    "simulate_with_replay",
 ]
 
 _log = logging.getLogger(__name__)
@@ -271,3 +272,29 @@ class ServoReplay:
         path.write_text(self.meshcat.StaticHtml(), encoding="utf-8")
         _log.info("replay saved to %s (%d bytes)", path, path.stat().st_size)
         return path
+
+
+def simulate_with_replay(build, options, html_path: str | Path, factory=None):
+    """Build, simulate and replay one closed loop; the usual sequence in one call.
+
+    Parameters
+    ----------
+    build : ``build(camera_plant_factory) -> ServoLoop`` (e.g. a ``functools.partial`` of
+        :func:`diagrams.servo_loops.build_planned_ibvs`).
+    options : :class:`vsdrake.simulation.RunOptions`.
+    html_path : where the self-contained HTML replay is written.
+    factory : the camera plant factory to wrap (default: the free-flying camera).
+
+    Returns
+    -------
+    (record, html_path)
+    """
+    from vsdrake.simulation import simulate
+
+    replay = ServoReplay()
+    loop = build(replay.wrap(factory))
+    replay.draw_scenario(loop.scenario)
+    replay.start_recording()
+    record = simulate(loop, options)
+    replay.finish(record)
+    return record, replay.save_html(html_path)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from diagrams.replay import simulate_with_replay
 from diagrams.servo_loops import build_planned_ibvs
 from vsdrake.analysis import compute_metrics, plane_distance
 from vsdrake.figures import save_run_figures
@@ -67,8 +68,18 @@ def run_simulation(suite, task, args) -> dict:
         gain=args.gain,
         distance_guess_m=args.distance_guess_factor * d_i,
     )
-    loop = build_planned_ibvs(scenario_from_task(suite, task), config)
-    record = simulate(loop, RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time))
+    scenario = scenario_from_task(suite, task)
+    options = RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time)
+    replay_file = None
+    if args.meshcat:  # 3D replay: Meshcat recording saved as a self-contained HTML file
+        html = Path(args.out) / f"{task.name}.html"
+        record, replay_file = simulate_with_replay(
+            lambda factory: build_planned_ibvs(scenario, config, camera_plant_factory=factory),
+            options,
+            html,
+        )
+    else:
+        record = simulate(build_planned_ibvs(scenario, config), options)
     metrics = compute_metrics(record)
     figures = save_run_figures(record, args.out)
     t_f = record.info["plan_duration_s"]
@@ -81,6 +92,7 @@ def run_simulation(suite, task, args) -> dict:
         "initial_depth_estimate_error": depth_error_at(record, 0.0),
         "depth_estimate_error_at_plan_end": depth_error_at(record, t_f),
         "figures": [str(p) for p in figures],
+        **({"replay_file": str(replay_file)} if replay_file else {}),
     }
 
 
@@ -88,6 +100,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=f"out/{NAME}", help="directory for figures and summary.json")
     p.add_argument("--tasks", nargs="+", choices=TASKS, default=list(TASKS))
+    p.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="also save a 3D replay OUT/TASK.html (Drake Meshcat, opens offline)",
+    )
     p.add_argument(
         "--distance-guess-factor",
         type=float,

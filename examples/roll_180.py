@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from diagrams.replay import simulate_with_replay
 from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
 from vsdrake.analysis import compute_metrics
 from vsdrake.jsonio import dumps
@@ -68,10 +69,15 @@ def run_both(args) -> dict:
     suite = builtin_suite("roll")
     scenario = scenario_from_task(suite, suite.task(NAME))
     config = ControllerConfig(gain=args.gain)
-    planned = simulate(
-        build_planned_ibvs(scenario, config),
-        RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time),
-    )
+    options = RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time)
+    if args.meshcat:  # 3D replay of the planned run, saved as a self-contained HTML file
+        planned, _ = simulate_with_replay(
+            lambda factory: build_planned_ibvs(scenario, config, camera_plant_factory=factory),
+            options,
+            Path(args.out) / f"{NAME}_planned.html",
+        )
+    else:
+        planned = simulate(build_planned_ibvs(scenario, config), options)
     classical = simulate(
         build_classical_ibvs(scenario, config),
         RunOptions(on_leave_image="continue", max_time_s=args.classical_time),
@@ -113,6 +119,11 @@ def save_figures(records: dict, out: Path) -> list[Path]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=f"out/{NAME}", help="directory for figures and summary.json")
+    p.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="also save a 3D replay of the planned run, OUT/roll_180_planned.html",
+    )
     p.add_argument(
         "--classical-time", type=float, default=20.0, help="simulated time of the classical run [s]"
     )
