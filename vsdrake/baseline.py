@@ -73,10 +73,20 @@ def run_numpy_loop(
         x_d, xd_dot, _, _ = plan.reference_at(0.0)
     else:
         x_d, xd_dot = goal, zero
-    logs = {
-        k: np.zeros((n_steps, d))
-        for k, d in (("features", goal.size), ("features_desired", goal.size), ("V", 6), ("X", 7))
-    }
+    n = goal.size // 2
+    sizes = {
+        "features": 2 * n,
+        "features_desired": 2 * n,
+        "features_desired_dot": 2 * n,
+        "V": 6,
+        "X": 7,
+        "depth": n,
+        "visible": n,
+        "depth_estimate": n,
+        "plan_phase": 1,
+        "time_scale": 1,
+    }  # the signals the diagram logs
+    logs = {k: np.zeros((n_steps, d)) for k, d in sizes.items()}
     scale = 1.0 / min(model.K[0, 0], model.K[1, 1])
     status, quiet_since, k = "", None, 0
     wall0 = time.perf_counter()
@@ -88,10 +98,21 @@ def run_numpy_loop(
         features = camera_image(K_true, p_C).ravel()
         if noise_std > 0.0:
             features = features + frame_noise(noise_std, seed, k, features.size)
+        visible = visibility(K_true, p_C, image_bounds)
         logs["features"][k], logs["features_desired"][k] = features, x_d
-        logs["V"][k], logs["X"][k] = state.V_WC_C, np.concatenate([q, x[4:]])
+        logs["features_desired_dot"][k], logs["V"][k] = xd_dot, state.V_WC_C
+        logs["X"][k], logs["depth"][k], logs["visible"][k] = (
+            np.concatenate([q, x[4:]]),
+            p_C[:, 2],
+            visible,
+        )
+        logs["depth_estimate"][k], logs["plan_phase"][k], logs["time_scale"][k] = (
+            state.depth_estimate,
+            tau if plan is not None else 1.0,
+            state.time_scale,
+        )
         # the monitor's checks
-        if np.any(p_C[:, 2] <= 0.0) or not np.all(visibility(K_true, p_C, image_bounds)):
+        if np.any(p_C[:, 2] <= 0.0) or not np.all(visible):
             status = "target_lost"
             break
         if tau >= 1.0 or plan is None:
