@@ -70,7 +70,8 @@ def run_numpy_loop(
     goal = np.asarray(features_goal, float).ravel()
     zero = np.zeros_like(goal)
     if plan is not None:
-        x_d, xd_dot, _, _ = plan.reference_at(0.0)
+        ref = plan.reference_at(0.0)
+        x_d, xd_dot = ref.x_d, ref.xd_dot
     else:
         x_d, xd_dot = goal, zero
     n = goal.size // 2
@@ -95,10 +96,11 @@ def run_numpy_loop(
         q = x[:4] / np.linalg.norm(x[:4])
         R_WC = rotation_from_quaternion(q)
         p_C = (points_W - x[4:]) @ R_WC
-        features = camera_image(K_true, p_C).ravel()
+        image = camera_image(K_true, p_C)
+        features = image.ravel()
         if noise_std > 0.0:
             features = features + frame_noise(noise_std, seed, k, features.size)
-        visible = visibility(K_true, p_C, image_bounds)
+        visible = visibility(K_true, p_C, image_bounds, image)
         logs["features"][k], logs["features_desired"][k] = features, x_d
         logs["features_desired_dot"][k], logs["V"][k] = xd_dot, state.V_WC_C
         logs["X"][k], logs["depth"][k], logs["visible"][k] = (
@@ -127,7 +129,8 @@ def run_numpy_loop(
         new_state = servo_step(model, config, state, features, x_d, xd_dot)
         if plan is not None:
             tau = 1.0 if plan.duration_s <= 0 else min(1.0, tau + beta_prev * T / plan.duration_s)
-            x_d, xd_dot, _, _ = plan.reference_at(tau)
+            ref = plan.reference_at(tau)
+            x_d, xd_dot = ref.x_d, ref.xd_dot
         state, beta_prev = new_state, new_state.time_scale
         x = rk3_step(x, state.V_WC_C, T)
     wall = time.perf_counter() - wall0

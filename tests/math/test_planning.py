@@ -18,6 +18,7 @@ from vsdrake.math.se3 import (
     pose,
     pose_from_zyz_deg,
     rotation_from_axis_angle,
+    rotation_from_quaternion,
 )
 from vsdrake.math.timelaw import quintic, quintic_accel, quintic_rate
 
@@ -219,19 +220,22 @@ def test_single_sample_fast_path_equals_the_vectorised_one(family):
     for P, Xi, Xf, Xa, p_i, p_f, p_a in cases(8, n=30):
         R_if, tau, n_i, _ = relative_geometry(Xi, Xf)
         try:
-            plan = plan_image_trajectory(PAPER_K, rays(PAPER_K, p_i), R_if, tau, n_i,
-                                         families=(family,))
+            plan = plan_image_trajectory(
+                PAPER_K, rays(PAPER_K, p_i), R_if, tau, n_i, families=(family,)
+            )
         except (PlanningError, ValueError):
             continue
         for t in np.linspace(0.0, 1.0, 7):
             ref = plan.sample_phase(t)
-            x, dx, R_d, p = plan.reference_at(t)
+            x, dx, R_d, p, q_d = plan.reference_at(t)
             scale = np.max(np.abs(ref.features_desired))
             np.testing.assert_allclose(x, ref.features_desired[0].ravel(), atol=1e-13 * scale)
-            np.testing.assert_allclose(dx, ref.features_desired_dot[0].ravel(),
-                                       atol=1e-12 * max(1e-3, np.max(np.abs(dx))))
+            np.testing.assert_allclose(
+                dx, ref.features_desired_dot[0].ravel(), atol=1e-12 * max(1e-3, np.max(np.abs(dx)))
+            )
             np.testing.assert_allclose(R_d, ref.R_d[0], atol=1e-14)
             np.testing.assert_allclose(p, ref.p_d_scaled[0], atol=1e-14)
+            np.testing.assert_allclose(rotation_from_quaternion(q_d), R_d, atol=1e-14)
 
 
 def test_initial_view_equal_to_desired_view_is_the_trivial_plan():

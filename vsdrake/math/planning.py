@@ -13,6 +13,7 @@ with analytic rates ``dx_d/dt = ds/dt · dx_d/ds``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,6 +33,7 @@ __all__ = [
     "PlanLimits",
     "CandidateReport",
     "ImagePlan",
+    "Reference",
     "PlanSamples",
     "PlanningError",
     "plan_image_trajectory",
@@ -101,6 +103,16 @@ class PlanSamples:
     depth_ratio: np.ndarray  # (S, N) Z_j^d / d_i
 
 
+class Reference(NamedTuple):
+    """The reference at one instant (see :meth:`ImagePlan.reference_at`)."""
+
+    x_d: np.ndarray
+    xd_dot: np.ndarray
+    R_d: np.ndarray
+    p: np.ndarray
+    q_d: np.ndarray
+
+
 @dataclass(frozen=True)
 class ImagePlan:
     """A planned reference image trajectory. Sample it with :meth:`sample`."""
@@ -119,10 +131,19 @@ class ImagePlan:
     def __post_init__(self):
         path = self.path
         U = skew(path.u)
-        object.__setattr__(self, "_fast", {
-            "U": U, "U2": U @ U, "Wt": skew(path.w).T, "uq": cross3(path.u, path.q),
-            "c": self.m_initial @ self.n_i, "K2t": self.K[:2, :2].T, "k0": self.K[:2, 2],
-        })
+        object.__setattr__(
+            self,
+            "_fast",
+            {
+                "U": U,
+                "U2": U @ U,
+                "Wt": skew(path.w).T,
+                "uq": cross3(path.u, path.q),
+                "c": self.m_initial @ self.n_i,
+                "K2t": self.K[:2, :2].T,
+                "k0": self.K[:2, 2],
+            },
+        )
 
     def reference_at(self, tau: float):
         """The reference at one normalised time (the per-frame hot path; same values as
@@ -130,8 +151,10 @@ class ImagePlan:
 
         Returns
         -------
-        x_d : (2N,) reference image points. xd_dot : (2N,) their rates [1/s] (nominal law).
-        R_d : (3, 3) reference orientation in F_i. p : (3,) scaled reference position.
+        :class:`Reference` with ``x_d`` (2N,) reference image points, ``xd_dot`` (2N,) their
+        rates [1/s] (nominal law), ``R_d`` (3, 3) reference orientation in F_i and its unit
+        quaternion ``q_d`` ``[w, x, y, z]`` (continuous along the path: ``w`` may be negative),
+        ``p`` (3,) scaled reference position.
         """
         f, path = self._fast, self.path
         tau = min(max(float(tau), 0.0), 1.0)
@@ -151,7 +174,10 @@ class ImagePlan:
         dq = -(q @ f["Wt"]) - np.outer(f["c"], dp @ R_d)
         m = q[:, :2] / q[:, 2:]
         dm = (dq[:, :2] - m * dq[:, 2:]) / q[:, 2:]
-        return ((m @ f["K2t"] + f["k0"]).ravel(), (dm @ f["K2t"]).ravel() * sdot, R_d, p)
+        q_d = np.concatenate([[np.cos(0.5 * phi)], np.sin(0.5 * phi) * path.u])
+        return Reference(
+            (m @ f["K2t"] + f["k0"]).ravel(), (dm @ f["K2t"]).ravel() * sdot, R_d, p, q_d
+        )
 
     def sample(self, t: np.ndarray | float) -> PlanSamples:
         """Evaluate the plan at times ``t`` [s] (clipped to ``[0, duration_s]``)."""

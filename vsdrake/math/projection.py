@@ -236,9 +236,15 @@ def camera_image(K: np.ndarray, p_CP: np.ndarray) -> np.ndarray:
     return np.column_stack([K[0, 0] * mx + K[0, 1] * my + K[0, 2], K[1, 1] * my + K[1, 2]])
 
 
-def visibility(K: np.ndarray, p_CP: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
-    """Boolean (N,): the point is in front of the camera and inside the image bounds."""
-    return (p_CP[:, 2] > 0.0) & inside_bounds(camera_image(K, p_CP), image_bounds)
+def visibility(
+    K: np.ndarray, p_CP: np.ndarray, image_bounds: np.ndarray, image: np.ndarray | None = None
+) -> np.ndarray:
+    """Boolean (N,): the point is in front of the camera and inside the image bounds.
+
+    ``image`` (N, 2), if given, is ``camera_image(K, p_CP)`` already computed.
+    """
+    image = camera_image(K, p_CP) if image is None else image
+    return (p_CP[:, 2] > 0.0) & inside_bounds(image, image_bounds)
 
 
 def frame_noise(std: float, seed: int, frame: int, size: int) -> np.ndarray:

@@ -61,11 +61,13 @@ class CameraProjection(LeafSystem):
         self._noise_std, self._seed, self._period = float(noise_std), int(seed), float(period_s)
         n = len(P)
         self._pose = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
-        # the points in the camera frame, computed once per pose and shared by the outputs
+        # (points in the camera frame, noise-free image), computed once per pose for the outputs
         self._p_C = self.DeclareCacheEntry(
             "p_C",
-            ValueProducer(allocate=AbstractValue.Make(np.zeros((n, 3))).Clone,
-                          calc=self._calc_points_C),
+            ValueProducer(
+                allocate=AbstractValue.Make((np.zeros((n, 3)), np.zeros((n, 2)))).Clone,
+                calc=self._calc_points_C,
+            ),
             {self._pose.ticket()},
         )
         self.DeclareVectorOutputPort("features", 2 * n, self._calc_features)
@@ -78,13 +80,14 @@ class CameraProjection(LeafSystem):
 
     def _calc_points_C(self, context, value) -> None:
         X_CW = self._pose.Eval(context).InvertAndCompose(self._identity)
-        value.set_value(X_CW.multiply(self._P_W_T).T)
+        p_C = X_CW.multiply(self._P_W_T).T
+        value.set_value((p_C, camera_image(self._K, p_C)))
 
     def _points_C(self, context) -> np.ndarray:
-        return self._p_C.Eval(context)
+        return self._p_C.Eval(context)[0]
 
     def _calc_features(self, context, output):
-        p = camera_image(self._K, self._points_C(context)).ravel()
+        p = self._p_C.Eval(context)[1].ravel()
         if self._noise_std > 0.0:
             frame = int(round(context.get_time() / self._period))
             p = p + frame_noise(self._noise_std, self._seed, frame, p.size)
@@ -94,4 +97,5 @@ class CameraProjection(LeafSystem):
         output.SetFromVector(self._points_C(context)[:, 2])
 
     def _calc_visible(self, context, output):
-        output.SetFromVector(visibility(self._K, self._points_C(context), self._bounds) * 1.0)
+        p_C, image = self._p_C.Eval(context)
+        output.SetFromVector(visibility(self._K, p_C, self._bounds, image) * 1.0)

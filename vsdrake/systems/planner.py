@@ -6,7 +6,6 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..math.planning import ImagePlan
-from ..math.se3 import quaternion_from_rotation
 
 __all__ = ["ImageTrajectoryPlanner"]
 
@@ -66,8 +65,8 @@ class ImageTrajectoryPlanner(LeafSystem):
         return self._plan
 
     def _reference(self, tau: float):
-        x, dx, R_d, p = self._plan.reference_at(tau)
-        return x, dx, np.concatenate([quaternion_from_rotation(R_d), p])
+        ref = self._plan.reference_at(tau)
+        return ref.x_d, ref.xd_dot, np.concatenate([ref.q_d, ref.p])
 
     def _update(self, context, discrete_state):
         beta = self._scale.Eval(context)[0] if self._scale.HasValue(context) else 1.0
