@@ -96,24 +96,15 @@ def _planned_path_O(
     """Camera poses ``X_OC`` along the task's planned path at the true scale (None if the
     planning fails; the loop builder then reports why). Used only to place the target in the
     arm's world when the task has no ``X_WO`` (a set-up decision, so ground truth is fine)."""
-    from diagrams.servo_loops import plan_limits_for
+    from diagrams.servo_loops import plan_scenario
 
     from .analysis import plane_distance
-    from .math.plan_images import plan_from_images
     from .math.se3 import pose
     from .scenario import scenario_from_task
 
-    meas = scenario_from_task(suite, task).measurements
     try:
-        plan, _ = plan_from_images(
-            meas.K,
-            meas.p_initial,
-            meas.p_desired,
-            meas.p_auxiliary,
-            image_bounds=meas.image_bounds,
-            policy=config.policy,
-            limits=plan_limits_for(config.controller, config.duration_s),
-        )
+        plan, _ = plan_scenario(scenario_from_task(suite, task), config.controller,
+                                duration_s=config.duration_s, policy=config.policy)
     except ValueError:
         return None
     ref = plan.sample(np.linspace(0.0, plan.duration_s, samples + 2)[1:-1])
