@@ -24,7 +24,7 @@ from pydrake.systems.framework import EventStatus
 from .analysis import SIGNALS, SimulationRecord, reference_path_O
 from .math.se3 import invert_pose
 
-__all__ = ["RunOptions", "simulate"]
+__all__ = ["RunOptions", "simulate", "record_from_logs"]
 
 log = logging.getLogger(__name__)
 
@@ -130,7 +130,9 @@ class _Monitor:
         return EventStatus.Succeeded()
 
 
-def _record(loop, context, info) -> SimulationRecord:
+def record_from_logs(loop, context, info: dict) -> SimulationRecord:
+    """Turn a loop's logs (``loop.loggers``, read from ``context``) into a record: the logged
+    signals by name (extra plant signals in ``record.extra``), cut to a common length."""
     logs = {}
     t = None
     for name, logger in loop.loggers.items():
@@ -208,4 +210,4 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
         "wall_time_s": wall,
         "control_steps": int(round(context.get_time() / cfg.period_s)) + 1,
     }
-    return _record(loop, context, info)
+    return record_from_logs(loop, context, info)
