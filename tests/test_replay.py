@@ -7,9 +7,12 @@ skipped without it. The page is rendered with software WebGL (SwiftShader).
 from __future__ import annotations
 
 import base64
+import contextlib
 import gc
 import json
+import os
 import re
+import signal
 import subprocess
 import weakref
 from pathlib import Path
@@ -87,29 +90,54 @@ def _animation(html: str) -> bytes:
     return animation
 
 
-def screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
-    """Render ``html`` in headless Chromium (800 x 600) and return the RGB image (floats)."""
+def screenshot(
+    html: Path, png: Path, profile: Path, *, attempts: int = 3, timeout_s: float = 90.0
+) -> np.ndarray:
+    """Render ``html`` in headless Chromium (800 x 600) and return the RGB image (floats).
+
+    Chromium runs in its own process group with no pipes to us: a hung renderer is killed with
+    its whole group after ``timeout_s`` (a plain ``subprocess.run(timeout=...)`` would wait
+    forever on pipes its children keep open) and the render is retried with a fresh profile.
+    """
     if not CHROMIUM.exists():
         pytest.skip("no /usr/bin/chromium (Debian package 'chromium'; .ci/run installs it)")
-    cmd = [
-        str(CHROMIUM),
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--enable-unsafe-swiftshader",  # software WebGL without a GPU (Chromium >= 137)
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        f"--user-data-dir={profile}",
-        f"--screenshot={png}",
-        "--window-size=800,600",
-        "--virtual-time-budget=5000",
-        html.resolve().as_uri(),
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
-    return matplotlib.image.imread(png)[..., :3]
+    for attempt in range(attempts):
+        png.unlink(missing_ok=True)
+        cmd = [
+            str(CHROMIUM),
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-unsafe-swiftshader",  # software WebGL without a GPU (Chromium >= 137)
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={profile}_{attempt}",
+            f"--screenshot={png}",
+            "--window-size=800,600",
+            "--virtual-time-budget=5000",
+            html.resolve().as_uri(),
+        ]
+        proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            pass
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)  # the browser and all its helpers
+            proc.wait()
+        if png.exists() and png.stat().st_size > 0:
+            return matplotlib.image.imread(png)[..., :3]
+    pytest.fail(f"headless chromium did not render {html} ({attempts} attempts of {timeout_s} s)")
 
 
 def assert_scene_shows(image: np.ndarray) -> None:
