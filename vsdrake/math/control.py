@@ -29,7 +29,7 @@ def damped_pinv(J: np.ndarray, rcond: float = 1e-9, damping: float = 0.0) -> np.
     (6, M) array.
     """
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    keep = s > rcond * s[0]
+    keep = s > max(rcond * s[0], np.finfo(float).tiny)  # subnormal singular values: dropped
     inv = (
         np.where(keep, s / (s * s + damping * damping), 0.0)
         if damping
