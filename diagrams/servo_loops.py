@@ -87,17 +87,24 @@ def plan_limits_for(config: ControllerConfig, duration_s: float | None = None) -
     )
 
 
-def plan_scenario(scenario: Scenario, config: ControllerConfig, *, duration_s=None,
-                  policy: str = "margin"):
+def plan_scenario(
+    scenario: Scenario, config: ControllerConfig, *, duration_s=None, policy: str = "margin"
+):
     """Plan from what the scenario's camera sees (images, believed K): ``(plan, decomposition)``,
     timed for the controller's velocity bounds and distance guess."""
     meas = scenario.measurements
-    return plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
-                            image_bounds=meas.image_bounds, policy=policy,
-                            limits=plan_limits_for(config, duration_s))
+    return plan_from_images(
+        meas.K,
+        meas.p_initial,
+        meas.p_desired,
+        meas.p_auxiliary,
+        image_bounds=meas.image_bounds,
+        policy=policy,
+        limits=plan_limits_for(config, duration_s),
+    )
 
 
-def _wire(builder, method, scenario, config, reference, model, plant_factory, extra):
+def _wire(builder, scenario, config, reference, model, plant_factory, extra):
     meas = scenario.measurements
     plant = builder.AddNamedSystem("camera_plant", plant_factory(scenario.X_WC_initial))
     camera = builder.AddNamedSystem(
@@ -128,8 +135,10 @@ def _wire(builder, method, scenario, config, reference, model, plant_factory, ex
         loggers[name] = logger
     for k in range(plant.num_output_ports()):  # extra plant signals, e.g. an arm's q and v
         port = plant.get_output_port(k)
-        if port.get_name() not in ("X_WC", "X_WC_vector") and port.get_data_type().name == \
-                "kVectorValued":
+        if (
+            port.get_name() not in ("X_WC", "X_WC_vector")
+            and port.get_data_type().name == "kVectorValued"
+        ):
             logger = LogVectorOutput(port, builder, config.period_s)
             logger.set_name(f"log_plant_{port.get_name()}")
             loggers[f"plant_{port.get_name()}"] = logger
@@ -161,7 +170,6 @@ def build_planned_ibvs(
     }
     systems, loggers = _wire(
         builder,
-        "planned",
         scenario,
         config,
         reference,
@@ -204,9 +212,7 @@ def build_classical_ibvs(
     for port, system in sources.items():
         builder.AddNamedSystem(f"reference_{port}", system)
         reference[port] = system.get_output_port()
-    systems, loggers = _wire(
-        builder, "classical", scenario, config, reference, model, camera_plant_factory, {}
-    )
+    systems, loggers = _wire(builder, scenario, config, reference, model, camera_plant_factory, {})
     diagram = builder.Build()
     diagram.set_name("classical_ibvs")
     return ServoLoop(diagram, "classical", scenario, config, None, dec, systems, loggers)

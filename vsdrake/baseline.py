@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .math.planning import ImagePlan
-from .math.projection import camera_image, frame_noise, normalize, visibility
+from .math.projection import camera_image, frame_noise, visibility
 from .math.se3 import body_twist_pose_rate, pose_vector_from_matrix, rotation_from_quaternion
 from .math.servo import ControllerConfig, ServoModel, initial_state, servo_step
 
@@ -165,6 +165,3 @@ def numpy_loop_for(loop, t_end: float) -> NumpyLoopResult:
         noise_std=sc.noise_std,
         seed=sc.seed,
     )
-
-
-_ = normalize  # re-exported helpers are imported for users composing their own loops
