@@ -47,7 +47,7 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer
 
-from vsdrake.arm import (
+from diagrams.arm_model import (
     ARM_NUM_JOINTS,
     ArmConfig,
     UnreachableError,
@@ -79,15 +79,16 @@ class CameraTwistToJointCommand(LeafSystem):
     Every ``period`` seconds (at ``t_k = k period``) it samples ``V_WC_C`` and
 
     1. re-expresses it in the world at the commanded joint positions ``q_k``,
-       ``V_WC_W = [R_WC w; R_WC v]`` (:func:`vsdrake.arm.twist_body_to_world`; this overload of
-       ``DoDifferentialInverseKinematics`` wants the world-frame spatial velocity);
+       ``V_WC_W = [R_WC w; R_WC v]`` (:func:`~diagrams.arm_model.twist_body_to_world`; this
+       overload of ``DoDifferentialInverseKinematics`` wants the world-frame spatial velocity);
     2. solves Drake's ``DoDifferentialInverseKinematics`` QP for the joint velocities:
        ``J_WC v = alpha V_WC_W`` with ``0 <= alpha <= 1`` (the direction is kept, the speed
        scaled down when a limit binds), ``q_min <= q_k + v period <= q_max`` and
-       ``v_lower <= v <= v_upper`` from :func:`vsdrake.arm.joint_velocity_bounds` (speed
+       ``v_lower <= v <= v_upper`` from :func:`diagrams.arm_model.joint_velocity_bounds` (speed
        limits, and braking room before the position limits);
     3. limits the change from the previous command to ``a_max period``
-       (:func:`vsdrake.arm.limit_acceleration`), a linear blend between the old and new twist.
+       (:func:`~diagrams.arm_model.limit_acceleration`), a linear blend between the old and new
+       twist.
 
     The discrete state is ``[q_k, v_k, t_k]`` (13). The reference is the exact integral of the
     held command, the ramp ``q_d(t) = q_k + v_k (t - t_k)``, ``v_d = v_k``, so the PD sees a
@@ -277,7 +278,8 @@ def make_arm_camera_plant(
     ------
     UnreachableError
         If no joint configuration within the joint limits puts the camera at ``X_WC_initial``
-        (Drake ``InverseKinematics`` from several seeds, see :func:`vsdrake.arm.solve_camera_ik`).
+        (Drake ``InverseKinematics`` from several seeds, see
+        :func:`~diagrams.arm_model.solve_camera_ik`).
     """
     config = config or ArmConfig()
     control_plant, control_camera = make_control_plant(config)
@@ -360,8 +362,8 @@ def arm_task_setup(
 
     Parameters
     ----------
-    task : :class:`vsdrake.tasks.Task`; its ``X_WO`` is used if given, otherwise the target
-        is placed by :func:`vsdrake.arm.place_target` so that the arm reaches the initial and
+    task : :class:`vsdrake.tasks.model.Task`; its ``X_WO`` is used if given, otherwise the target
+        is placed by :func:`diagrams.arm_model.place_target` so that the arm reaches the initial and
         desired camera poses and the straight path between them.
     config : ArmConfig or None (defaults).
     meshcat : if given, the plants the factory builds draw the arm into it

@@ -22,12 +22,11 @@ DIAGRAMS_DIR = Path(__file__).resolve().parent
 
 def standard_diagrams() -> dict:
     """The diagrams whose pictures are kept: name -> (Diagram, max_depth)."""
-    from vsdrake.scenario import scenario_from_task
-    from vsdrake.suites import builtin_suite
-
-    from .arm_plant import arm_task_setup
-    from .camera_plants import make_free_flying_camera
-    from .servo_loops import build_classical_ibvs, build_planned_ibvs
+    from diagrams.arm_plant import arm_task_setup
+    from diagrams.camera_plants import make_free_flying_camera
+    from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
+    from vsdrake.tasks.builtin import builtin_suite
+    from vsdrake.tasks.scenario import scenario_from_task
 
     suite = builtin_suite("roll")
     task = suite.task("roll_180")

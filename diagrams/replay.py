@@ -7,7 +7,7 @@ The scene, under the Meshcat path ``/vsdrake`` (world frame W, Drake's z-up conv
   by :class:`CameraFrustumAnimator` during the simulation (live and into the recording);
 * ``initial_view``, ``desired_view``: static frustums at the initial and desired poses;
 * ``planned_path``: the reference camera path of the plan at the true scale
-  (``record.info["plan_path_O"]``, see :func:`vsdrake.analysis.reference_path_O`);
+  (``record.info["plan_path_O"]``, see :func:`vsdrake.sim.metrics.reference_path_O`);
 * ``real_path``: the camera positions of the run (``record.X_WC_vector``).
 
 With the arm plant the ``MeshcatVisualizer`` of the plant's ``SceneGraph`` draws the robot
@@ -38,7 +38,7 @@ from pydrake.geometry import Meshcat, MeshcatParams, Rgba, Sphere
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
-from .camera_plants import CameraPlantFactory, make_free_flying_camera
+from diagrams.camera_plants import CameraPlantFactory, make_free_flying_camera
 
 __all__ = [
     "REPLAY_PREFIX",
@@ -47,7 +47,6 @@ __all__ = [
     "CameraFrustumAnimator",
     "with_frustum_animator",
     "ServoReplay",
-    "simulate_with_replay",
 ]
 
 _log = logging.getLogger(__name__)
@@ -197,7 +196,7 @@ class ServoReplay:
     def draw_scenario(self, scenario) -> None:
         """Draw the target, the camera and its initial and desired views (static parts).
 
-        ``scenario`` is a :class:`vsdrake.scenario.Scenario` (true geometry). The frustum depth
+        ``scenario`` is a :class:`~vsdrake.tasks.Scenario` (true geometry). The frustum depth
         is 0.75 of the target's size (largest distance between two of its points).
         """
         P_O = np.asarray(scenario.points_O, dtype=float)
@@ -272,29 +271,3 @@ class ServoReplay:
         path.write_text(self.meshcat.StaticHtml(), encoding="utf-8")
         _log.info("replay saved to %s (%d bytes)", path, path.stat().st_size)
         return path
-
-
-def simulate_with_replay(build, options, html_path: str | Path, factory=None):
-    """Build, simulate and replay one closed loop; the usual sequence in one call.
-
-    Parameters
-    ----------
-    build : ``build(camera_plant_factory) -> ServoLoop`` (e.g. a ``functools.partial`` of
-        :func:`diagrams.servo_loops.build_planned_ibvs`).
-    options : :class:`vsdrake.simulation.RunOptions`.
-    html_path : where the self-contained HTML replay is written.
-    factory : the camera plant factory to wrap (default: the free-flying camera).
-
-    Returns
-    -------
-    (record, html_path)
-    """
-    from vsdrake.simulation import simulate
-
-    replay = ServoReplay()
-    loop = build(replay.wrap(factory))
-    replay.draw_scenario(loop.scenario)
-    replay.start_recording()
-    record = simulate(loop, options)
-    replay.finish(record)
-    return record, replay.save_html(html_path)

@@ -20,16 +20,15 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 
+from diagrams.camera_plants import CameraPlantFactory, make_free_flying_camera
 from vsdrake.math.decomposition import decompose_with_auxiliary
 from vsdrake.math.plan_images import plan_from_images
 from vsdrake.math.planning import ImagePlan, PlanLimits
 from vsdrake.math.servo import ControllerConfig, ServoModel
-from vsdrake.scenario import Scenario
 from vsdrake.systems.camera import CameraProjection
 from vsdrake.systems.controller import AdaptiveIBVSController
 from vsdrake.systems.planner import ImageTrajectoryPlanner
-
-from .camera_plants import CameraPlantFactory, make_free_flying_camera
+from vsdrake.tasks.scenario import Scenario
 
 __all__ = [
     "ServoLoop",

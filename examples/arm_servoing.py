@@ -26,19 +26,20 @@ from matplotlib.figure import Figure
 from diagrams.arm_plant import arm_task_setup
 from diagrams.replay import ServoReplay
 from diagrams.servo_loops import build_planned_ibvs
-from vsdrake.analysis import SimulationRecord, compute_metrics
-from vsdrake.arm_metrics import arm_joint_limits, camera_path_difference, record_joint_metrics
 from vsdrake.jsonio import dumps
 from vsdrake.math.servo import ControllerConfig
-from vsdrake.plotting import (
+from vsdrake.plots.plots2d import (
     DPI,
     plot_angular_velocity,
     plot_image_trajectories,
     plot_linear_velocity,
 )
-from vsdrake.scenario import scenario_from_task
-from vsdrake.simulation import RunOptions, simulate
-from vsdrake.suites import builtin_suite
+from vsdrake.sim.arm_metrics import arm_joint_limits, camera_path_difference, record_joint_metrics
+from vsdrake.sim.metrics import compute_metrics
+from vsdrake.sim.record import SimulationRecord
+from vsdrake.sim.simulate import RunOptions, simulate
+from vsdrake.tasks.builtin import builtin_suite
+from vsdrake.tasks.scenario import scenario_from_task
 
 NAME = "arm_servoing"
 METRIC_KEYS = (

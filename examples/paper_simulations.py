@@ -5,12 +5,13 @@ the adaptive controller (``ControllerConfig(depth_mode=...)``, the plane law L2 
 the free-flying camera. The controller's prior guess of the distance ``d_i`` from the initial
 camera to the target plane is deliberately wrong: ``--distance-guess-factor`` times the true
 one. Only this *set-up* uses ground truth (the true ``d_i`` from the task's initial pose, via
-:func:`vsdrake.analysis.plane_distance`); the planner and the controller see the images and the
+:func:`vsdrake.sim.metrics.plane_distance`); the planner and the controller see the images and the
 wrong guess only.
 
 Writes, per simulation, the figures of the paper's Figs. 2-5 (views, camera twist, image and
 depth-estimate errors, image and 3D trajectories; see
-:func:`vsdrake.figures.save_run_figures`) and ``summary.json`` with the convergence metrics::
+:func:`~vsdrake.plots.figure_sets.save_run_figures`) and ``summary.json`` with the convergence
+metrics::
 
     python examples/paper_simulations.py --out out/paper_simulations
 """
@@ -23,15 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from diagrams.replay import simulate_with_replay
 from diagrams.servo_loops import build_planned_ibvs
-from vsdrake.analysis import compute_metrics, plane_distance
-from vsdrake.figures import save_run_figures
 from vsdrake.jsonio import dumps
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
-from vsdrake.scenario import scenario_from_task
-from vsdrake.simulation import RunOptions, simulate
-from vsdrake.suites import builtin_suite
+from vsdrake.plots.figure_sets import save_run_figures
+from vsdrake.sim.metrics import compute_metrics, plane_distance
+from vsdrake.sim.simulate import RunOptions, simulate, simulate_with_replay
+from vsdrake.tasks.builtin import builtin_suite
+from vsdrake.tasks.scenario import scenario_from_task
 
 NAME = "paper_simulations"
 TASKS = ("paper_sim1", "paper_sim2")

@@ -1,11 +1,11 @@
 """Plan the paper's two tasks (no simulation): planned image paths and scaled 3D camera paths.
 
-For each task of ``builtin_suite("paper")``, :func:`vsdrake.runner.plan_task` synthesises the
+For each task of ``builtin_suite("paper")``, :func:`vsdrake.app.runner.plan_task` synthesises the
 initial, desired and auxiliary images, reconstructs the scaled geometry (homography) and plans
 the reference image trajectories. The figures ``{task}_plan.png`` are the paper's Figs. 3c/3d
 and 5c/5d without the real trajectories: the planned image paths inside the image bounds and
 the scaled reference camera path ``p_d / d_i`` in the initial camera frame with the scaled
-target (:func:`vsdrake.figures.save_plan_figures`). The plan's shape uses the images only;
+target (:func:`vsdrake.plots.figure_sets.save_plan_figures`). The plan's shape uses the images only;
 its duration ``t_f`` follows from the speed bounds and a guess of ``d_i``, by default the true
 one (ground truth, for this time scale only; ``--distance-guess`` overrides it). Also writes
 ``plans.json`` (the entries of ``vsdrake plan``) and ``summary.json``::
@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vsdrake.analysis import plane_distance
-from vsdrake.figures import save_plan_figures
+from vsdrake.app.runner import RunConfig, plan_task
 from vsdrake.math.projection import bounds_margin
 from vsdrake.math.servo import ControllerConfig
-from vsdrake.runner import RunConfig, plan_task
-from vsdrake.suites import builtin_suite
+from vsdrake.plots.figure_sets import save_plan_figures
+from vsdrake.sim.metrics import plane_distance
+from vsdrake.tasks.builtin import builtin_suite
 
 NAME = "plan_paper_tasks"
 

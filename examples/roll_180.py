@@ -26,12 +26,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from diagrams.replay import simulate_with_replay
 from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
-from vsdrake.analysis import compute_metrics
 from vsdrake.jsonio import dumps
 from vsdrake.math.servo import ControllerConfig
-from vsdrake.plotting import (
+from vsdrake.plots.plots2d import (
     DPI,
     camera_distance,
     plot_angular_velocity,
@@ -41,9 +39,10 @@ from vsdrake.plotting import (
     plot_rotation_error,
     rotation_error_deg,
 )
-from vsdrake.scenario import scenario_from_task
-from vsdrake.simulation import RunOptions, simulate
-from vsdrake.suites import builtin_suite
+from vsdrake.sim.metrics import compute_metrics
+from vsdrake.sim.simulate import RunOptions, simulate, simulate_with_replay
+from vsdrake.tasks.builtin import builtin_suite
+from vsdrake.tasks.scenario import scenario_from_task
 
 NAME = "roll_180"
 METHODS = ("planned", "classical")

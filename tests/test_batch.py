@@ -1,4 +1,4 @@
-"""Tests of vsdrake.batch: executors, determinism, streaming, errors, killed workers, resume."""
+"""Tests of vsdrake.app.batch: executors, determinism, streaming, errors, killed workers, resume."""
 
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from vsdrake.batch import read_stream, run_suite, stream_path
-from vsdrake.runner import RunConfig, with_overrides
-from vsdrake.suites import random_suite
+from vsdrake.app.batch import read_stream, run_suite, stream_path
+from vsdrake.app.runner import RunConfig, with_overrides
 from vsdrake.tasks import Task, TaskSuite, load_tasks, save_tasks
+from vsdrake.tasks.suites import random_suite
 
 SHORT = with_overrides(RunConfig(), settle_time_s=2.0)
 CALLS: list[str] = []  # names run by fake_task in this process (workers=0)
@@ -239,7 +239,7 @@ def _start_run(tasks: Path, out: Path, *extra: str) -> subprocess.Popen:
     cmd = [
         sys.executable,
         "-m",
-        "vsdrake.cli",
+        "vsdrake.app.cli",
         "run",
         "--tasks",
         str(tasks),

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from tests.geometry import relative_geometry
-from vsdrake.cli import main
-from vsdrake.suites import TASKS_DATA_DIR, builtin_suite, random_suite
+from vsdrake.app.cli import main
 from vsdrake.tasks import save_tasks
+from vsdrake.tasks.builtin import TASKS_DATA_DIR, builtin_suite
+from vsdrake.tasks.suites import random_suite
 
 PLAN_KEYS = {"name", "variant", "reason", "duration_s", "warnings", "t", "features_desired",
              "features_desired_dot", "R_d", "p_d_scaled", "n_i"}

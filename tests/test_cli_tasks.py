@@ -8,10 +8,11 @@ import sys
 import numpy as np
 import pytest
 
-from vsdrake.cli import main
+from vsdrake.app.cli import main
 from vsdrake.math import projection, se3
-from vsdrake.suites import BUILTIN_SUITES, builtin_suite, random_suite
 from vsdrake.tasks import load_tasks
+from vsdrake.tasks.builtin import BUILTIN_SUITES, builtin_suite
+from vsdrake.tasks.suites import random_suite
 
 
 def test_random_same_seed_same_file(tmp_path):
@@ -142,7 +143,7 @@ def test_paper_and_roll_tasks_are_the_documented_ones():
 def test_entry_point_runs(tmp_path):
     out = tmp_path / "roll.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "vsdrake.cli", "tasks", "builtin", "roll", "--out", str(out)],
+        [sys.executable, "-m", "vsdrake.app.cli", "tasks", "builtin", "roll", "--out", str(out)],
         capture_output=True,
         text=True,
         timeout=120,

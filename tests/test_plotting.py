@@ -7,12 +7,13 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from vsdrake import figures as vf
-from vsdrake import plotting as vp
-from vsdrake.analysis import SimulationRecord
 from vsdrake.math.projection import points_in_camera, project
 from vsdrake.math.se3 import invert_pose, pose, pose_vector_from_matrix, rotation_z
-from vsdrake.suites import builtin_suite, square_target
+from vsdrake.plots import figure_sets as vf
+from vsdrake.plots import plots2d as vp
+from vsdrake.sim.record import SimulationRecord
+from vsdrake.tasks.builtin import builtin_suite
+from vsdrake.tasks.suites import square_target
 
 S, N = 30, 4
 K_PAPER = np.diag([0.01, 0.01, 1.0])

@@ -26,11 +26,12 @@ from diagrams.arm_plant import arm_task_setup
 from diagrams.camera_plants import make_free_flying_camera
 from diagrams.replay import ServoReplay, frustum_segments_C, with_frustum_animator
 from diagrams.servo_loops import build_planned_ibvs
+from vsdrake.app.runner import RunConfig, run_task
 from vsdrake.math.projection import project
-from vsdrake.runner import RunConfig, run_task
-from vsdrake.scenario import scenario_from_task
-from vsdrake.simulation import RunOptions, simulate
-from vsdrake.suites import DEFAULT_CAMERA, builtin_suite
+from vsdrake.sim.simulate import RunOptions, simulate
+from vsdrake.tasks.builtin import builtin_suite
+from vsdrake.tasks.scenario import scenario_from_task
+from vsdrake.tasks.suites import DEFAULT_CAMERA
 
 CHROMIUM = Path("/usr/bin/chromium")
 SUITE = builtin_suite("arm")

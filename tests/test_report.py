@@ -1,4 +1,4 @@
-"""Tests of vsdrake.report, the task geometry keys and ``time_to_converge_s``."""
+"""Tests of vsdrake.app.report, the task geometry keys and ``time_to_converge_s``."""
 
 from __future__ import annotations
 
@@ -7,19 +7,21 @@ import json
 import numpy as np
 import pytest
 
-from vsdrake.analysis import SimulationRecord, task_geometry, time_to_converge
-from vsdrake.cli import main
-from vsdrake.math import se3
-from vsdrake.report import (
+from vsdrake.app.cli import main
+from vsdrake.app.report import (
     add_task_geometry,
     load_results,
     markdown_report,
     summarize,
     write_report,
 )
-from vsdrake.runner import RunConfig, run_task, with_overrides
-from vsdrake.suites import builtin_suite, random_suite
+from vsdrake.app.runner import RunConfig, run_task, with_overrides
+from vsdrake.math import se3
+from vsdrake.sim.metrics import task_geometry, time_to_converge
+from vsdrake.sim.record import SimulationRecord
 from vsdrake.tasks import save_tasks
+from vsdrake.tasks.builtin import builtin_suite
+from vsdrake.tasks.suites import random_suite
 
 
 def entry(name, method, status, rot, ratio, t_conv=None, **flags) -> dict:

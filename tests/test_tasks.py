@@ -13,9 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from vsdrake import suites
 from vsdrake.math import projection, se3
-from vsdrake.suites import BUILTIN_SUITES, TASKS_DATA_DIR, builtin_suite
 from vsdrake.tasks import (
     DEFAULT_AUXILIARY_OFFSET_FRACTION,
     CameraModel,
@@ -28,6 +26,8 @@ from vsdrake.tasks import (
     started_outside_image,
     synthesize_views,
 )
+from vsdrake.tasks.builtin import BUILTIN_SUITES, TASKS_DATA_DIR, builtin_suite
+from vsdrake.tasks import builtin, suites
 
 FRONTAL_1M = se3.pose(np.eye(3), [0.0, 0.0, -1.0]).tolist()
 
@@ -365,7 +365,7 @@ def test_builtin_suites_views_inside_and_in_front(name):
 @pytest.mark.parametrize("name", BUILTIN_SUITES)
 def test_shipped_files_match_generator(name):
     shipped = json.loads((TASKS_DATA_DIR / f"{name}.json").read_text())
-    assert_close_structure(shipped, dump_tasks(suites.generate_builtin(name)))
+    assert_close_structure(shipped, dump_tasks(builtin.generate_builtin(name)))
 
 
 def test_paper_suite_matches_section_vi():
@@ -497,7 +497,7 @@ def test_random_suite_rejection_and_errors():
 
 
 def test_tasks_do_not_import_pydrake():
-    code = "import sys, vsdrake.tasks, vsdrake.suites; assert 'pydrake' not in sys.modules"
+    code = "import sys, vsdrake.tasks; assert 'pydrake' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

@@ -1,4 +1,4 @@
-"""Tests of the arm camera plant (diagrams.arm_plant) and its numpy helpers (vsdrake.arm)."""
+"""Tests of the arm camera plant (diagrams.arm_plant) and its numpy helpers (diagrams.arm_model)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus, PortDataType
 
+from diagrams.arm_model import joint_velocity_bounds, limit_acceleration
 from diagrams.arm_plant import (
     ArmConfig,
     UnreachableError,
     arm_task_setup,
     make_arm_camera_plant,
 )
-from vsdrake.arm import joint_velocity_bounds, limit_acceleration
 from vsdrake.math.se3 import (
     exp_twist,
     pose,

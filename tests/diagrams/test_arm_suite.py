@@ -12,14 +12,14 @@ from pydrake.systems.framework import PortDataType
 
 from diagrams.arm_plant import make_arm_camera_plant
 from diagrams.camera_plants import make_free_flying_camera
-from vsdrake.analysis import compute_metrics
-from vsdrake.arm_metrics import JOINT_METRIC_KEYS, camera_path_difference, record_joint_metrics
-from vsdrake.arm_tasks import ARM_TARGET_X_WO
+from vsdrake.app.runner import RunConfig, build_loop, run_task
 from vsdrake.math.se3 import rotation_angle_between
-from vsdrake.runner import RunConfig, build_loop, run_task
-from vsdrake.simulation import simulate
-from vsdrake.suites import builtin_suite
+from vsdrake.sim.arm_metrics import JOINT_METRIC_KEYS, camera_path_difference, record_joint_metrics
+from vsdrake.sim.metrics import compute_metrics
+from vsdrake.sim.simulate import simulate
 from vsdrake.tasks import Task, TaskSuite
+from vsdrake.tasks.arm_suite import ARM_TARGET_X_WO
+from vsdrake.tasks.builtin import builtin_suite
 
 SUITE = builtin_suite("arm")
 #: Bounds on the free-flying vs arm camera path difference. Measured (drake 1.51, default

@@ -5,12 +5,13 @@ import pytest
 
 from diagrams.camera_plants import make_free_flying_camera, make_symbolic_free_flying_camera
 from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
-from vsdrake.analysis import compute_metrics, load_record, plane_distance, save_record
-from vsdrake.baseline import numpy_loop_for
 from vsdrake.math.servo import ControllerConfig
-from vsdrake.scenario import scenario_from_task
-from vsdrake.simulation import RunOptions, simulate
-from vsdrake.suites import builtin_suite
+from vsdrake.sim.baseline import numpy_loop_for
+from vsdrake.sim.metrics import compute_metrics, plane_distance
+from vsdrake.sim.record import load_record, save_record
+from vsdrake.sim.simulate import RunOptions, simulate
+from vsdrake.tasks.builtin import builtin_suite
+from vsdrake.tasks.scenario import scenario_from_task
 
 PAPER = builtin_suite("paper")
 ROLL = builtin_suite("roll")
@@ -164,7 +165,7 @@ def test_saturation_slows_the_reference_instead_of_growing_the_error():
 @pytest.mark.parametrize("name", ["paper_sim1", "paper_sim2"])
 def test_calibration_error_of_five_percent_still_converges(name):
     """The controller and planner believe a focal length 5% too long; the camera's is true."""
-    from vsdrake.runner import RunConfig, run_task
+    from vsdrake.app.runner import RunConfig, run_task
 
     result = run_task(PAPER, name, RunConfig(focal_error=0.05))
     assert result["status"] == "converged", result["message"]

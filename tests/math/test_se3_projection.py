@@ -38,7 +38,7 @@ def test_math_imports_without_pydrake():
     code = (
         "import sys, vsdrake.math.se3, vsdrake.math.projection, vsdrake.math.homography, "
         "vsdrake.math.decomposition, "
-        "vsdrake.math.planning, vsdrake.math.servo, vsdrake.math.plan_images, vsdrake.tasks; "
+        "vsdrake.math.planning, vsdrake.math.servo, vsdrake.math.plan_images, vsdrake.tasks.model; "
         "assert 'pydrake' not in sys.modules, sorted(m for m in sys.modules if 'drake' in m)"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,6 +1,6 @@
 """3D figures: the camera path in the object frame and a plan's scaled path in F_i.
 
-Helpers of :mod:`vsdrake.plotting` (which re-exports them); each draws on a given 3D ``Axes``
+Helpers of :mod:`vsdrake.plots.plots2d` (which re-exports them); each draws on a given 3D ``Axes``
 (``fig.add_subplot(projection="3d")``) and returns the data lines it drew. Equal scale (a cube
 around the data), axes in metres (object frame) or in units of ``d_i`` (scaled plans).
 """
@@ -11,9 +11,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .analysis import SimulationRecord
-from .math.projection import normalize
-from .math.se3 import invert_pose, pose_matrix_from_vector
+from vsdrake.math.projection import normalize
+from vsdrake.math.se3 import invert_pose, pose_matrix_from_vector
+from vsdrake.sim.record import SimulationRecord
 
 __all__ = [
     "camera_positions_O",

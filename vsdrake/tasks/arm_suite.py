@@ -1,8 +1,8 @@
 """The built-in ``arm`` suite: tasks inside the workspace of the 6-joint arm.
 
 Generated here, shipped as ``vsdrake/data/tasks/arm.json`` and loaded with
-``vsdrake.suites.builtin_suite("arm")`` (``vsdrake tasks builtin arm``), like the other
-built-in suites of :mod:`vsdrake.suites`.
+``vsdrake.tasks.builtin.builtin_suite("arm")`` (``vsdrake tasks builtin arm``), like the other
+built-in suites of :mod:`vsdrake.tasks.suites`.
 """
 
 from __future__ import annotations
@@ -10,14 +10,14 @@ from __future__ import annotations
 import numpy as np
 
 from vsdrake.math import se3
-from vsdrake.suites import (
+from vsdrake.tasks.model import Task, TaskSuite
+from vsdrake.tasks.suites import (
     DEFAULT_CAMERA,
     PAPER_CAMERA,
     canonical_suite,
     paper_suite,
     square_target,
 )
-from vsdrake.tasks import Task, TaskSuite
 
 __all__ = ["ARM_TARGET_X_WO", "arm_suite"]
 
@@ -97,6 +97,6 @@ def arm_suite() -> TaskSuite:
             "description": "Tasks inside the workspace of the 6-joint arm (vsdrake/models/"
             "arm6.urdf, base at the world origin): scaled paper and canonical tasks, target "
             "0.5 m in front of the base.",
-            "generator": "vsdrake.arm_tasks.arm_suite",
+            "generator": "vsdrake.tasks.arm_suite.arm_suite",
         },
     )

@@ -1,4 +1,4 @@
-"""Figures like the paper's (Figs. 2-5), drawn from a :class:`~vsdrake.analysis.SimulationRecord`
+"""Figures like the paper's (Figs. 2-5), drawn from a :class:`~vsdrake.sim.record.SimulationRecord`
 or from a plan.
 
 Every ``plot_*`` helper draws on one given ``Axes`` (a 3D one for the ``*_3d`` helpers) and
@@ -11,7 +11,7 @@ Units: time [s], linear velocity [m/s], angular velocity [rad/s], depth [m]. Ima
 are those K defines; metric ones (the paper's ``K = diag(f, f, 1)``, detected as ``f < 1``) are
 drawn in mm, pixel ones in px. Image plots have equal aspect, the image bounds drawn as a grey
 rectangle and ``v`` pointing down, as in the camera image. The 3D helpers live in
-:mod:`vsdrake.plotting3d` and are re-exported here.
+:mod:`vsdrake.plots.plots3d` and are re-exported here.
 """
 
 from __future__ import annotations
@@ -21,9 +21,8 @@ import logging
 import numpy as np
 from matplotlib.patches import Rectangle
 
-from .analysis import SimulationRecord
-from .math.se3 import invert_pose, pose_matrix_from_vector, rotation_angle_between
-from .plotting3d import (
+from vsdrake.math.se3 import invert_pose, pose_matrix_from_vector, rotation_angle_between
+from vsdrake.plots.plots3d import (
     _AXES,
     _colour,
     _get,
@@ -32,6 +31,7 @@ from .plotting3d import (
     plot_plan_path_3d,
     scaled_target_points,
 )
+from vsdrake.sim.record import SimulationRecord
 
 __all__ = [
     "DPI",

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .math.planning import ImagePlan
-from .math.projection import camera_image, frame_noise, visibility
-from .math.se3 import body_twist_pose_rate, pose_vector_from_matrix, rotation_from_quaternion
-from .math.servo import ControllerConfig, ServoModel, initial_state, servo_step
+from vsdrake.math.planning import ImagePlan
+from vsdrake.math.projection import camera_image, frame_noise, visibility
+from vsdrake.math.se3 import body_twist_pose_rate, pose_vector_from_matrix, rotation_from_quaternion
+from vsdrake.math.servo import ControllerConfig, ServoModel, initial_state, servo_step
 
 __all__ = ["NumpyLoopResult", "run_numpy_loop", "rk3_step"]
 

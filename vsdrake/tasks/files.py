@@ -1,5 +1,5 @@
 """Reading and writing task files (JSON or YAML); the format is documented in
-:mod:`vsdrake.tasks` and the README. ``load(save(suite)) == suite`` exactly."""
+:mod:`vsdrake.tasks.model` and the README. ``load(save(suite)) == suite`` exactly."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 
 import yaml
 
-from .tasks import (
+from vsdrake.tasks.model import (
     _TASK_KEYS,
     _TOP_KEYS,
     CameraModel,

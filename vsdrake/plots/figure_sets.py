@@ -1,5 +1,5 @@
 """Paper-style figure sets written to files (Figs. 2-5 of the paper), from the plot helpers of
-:mod:`vsdrake.plotting`: :func:`save_run_figures` for a closed-loop run and
+:mod:`vsdrake.plots.plots2d`: :func:`save_run_figures` for a closed-loop run and
 :func:`save_plan_figures` for ``vsdrake plan`` results."""
 
 from __future__ import annotations
@@ -9,8 +9,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from .analysis import SimulationRecord
-from .plotting import (
+from vsdrake.plots.plots2d import (
     DPI,
     plot_angular_velocity,
     plot_camera_path_3d,
@@ -23,6 +22,7 @@ from .plotting import (
     plot_record_view,
     scaled_target_points,
 )
+from vsdrake.sim.record import SimulationRecord
 
 __all__ = ["save_run_figures", "save_plan_figures"]
 
@@ -84,7 +84,7 @@ def save_plan_figures(suite, plans, directory: str | Path) -> list[Path]:
     the task's image bounds and the scaled 3D reference path with the scaled target (from the
     task's noise-free initial view and the plan's ``n_i``). Entries with ``error`` are
     skipped. Returns the PNG paths."""
-    from .tasks import synthesize_views
+    from vsdrake.tasks import synthesize_views
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)

@@ -16,15 +16,17 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import EventStatus
 
-from .analysis import SIGNALS, SimulationRecord, reference_path_O
-from .math.se3 import invert_pose
+from vsdrake.math.se3 import invert_pose
+from vsdrake.sim.metrics import reference_path_O
+from vsdrake.sim.record import SIGNALS, SimulationRecord
 
-__all__ = ["RunOptions", "simulate", "record_from_logs"]
+__all__ = ["RunOptions", "simulate", "record_from_logs", "simulate_with_replay"]
 
 log = logging.getLogger(__name__)
 
@@ -211,3 +213,29 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
         "control_steps": int(round(context.get_time() / cfg.period_s)) + 1,
     }
     return record_from_logs(loop, context, info)
+
+
+def simulate_with_replay(build, options, html_path: str | Path, factory=None):
+    """Build, simulate and replay one closed loop; the usual sequence in one call.
+
+    Parameters
+    ----------
+    build : ``build(camera_plant_factory) -> ServoLoop`` (e.g. a ``functools.partial`` of
+        :func:`diagrams.servo_loops.build_planned_ibvs`).
+    options : :class:`vsdrake.sim.simulate.RunOptions`.
+    html_path : where the self-contained HTML replay is written.
+    factory : the camera plant factory to wrap (default: the free-flying camera).
+
+    Returns
+    -------
+    (record, html_path)
+    """
+    from diagrams.replay import ServoReplay
+
+    replay = ServoReplay()
+    loop = build(replay.wrap(factory))
+    replay.draw_scenario(loop.scenario)
+    replay.start_recording()
+    record = simulate(loop, options)
+    replay.finish(record)
+    return record, replay.save_html(html_path)

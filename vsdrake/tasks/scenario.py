@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .math.projection import points_in_camera, project, validate_intrinsics
-from .math.se3 import invert_pose, pose
-from .tasks import Task, TaskSuite
+from vsdrake.math.projection import points_in_camera, project, validate_intrinsics
+from vsdrake.math.se3 import invert_pose, pose
+from vsdrake.tasks.model import Task, TaskSuite
 
 __all__ = ["Measurements", "Scenario", "scenario_from_task"]
 

@@ -12,7 +12,7 @@ import functools
 
 import numpy as np
 
-from .math.se3 import pose_matrix_from_vector, rotation_angle_between
+from vsdrake.math.se3 import pose_matrix_from_vector, rotation_angle_between
 
 __all__ = [
     "ArmJointLimits",
@@ -56,7 +56,7 @@ class ArmJointLimits:
 @functools.lru_cache(maxsize=1)
 def arm_joint_limits() -> ArmJointLimits:
     """The limits of ``arm6.urdf`` as parsed by Drake (``MultibodyPlant``)."""
-    from vsdrake.arm import ArmConfig, make_control_plant
+    from diagrams.arm_model import ArmConfig, make_control_plant
 
     plant, _ = make_control_plant(ArmConfig())
     return ArmJointLimits(
@@ -108,7 +108,7 @@ def joint_metrics(
 
 
 def record_joint_metrics(record, limits: ArmJointLimits | None = None) -> dict[str, object]:
-    """:func:`joint_metrics` of a :class:`~vsdrake.analysis.SimulationRecord` of an arm run.
+    """:func:`joint_metrics` of a :class:`~vsdrake.sim.record.SimulationRecord` of an arm run.
 
     Raises ``KeyError`` if the record has no ``plant_q`` / ``plant_v`` (not an arm run).
     """

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .math.servo import ControllerConfig
-from .simulation import RunOptions
-from .tasks import Task, TaskSuite
+from vsdrake.math.servo import ControllerConfig
+from vsdrake.sim.simulate import RunOptions
+from vsdrake.tasks import Task, TaskSuite
 
 __all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "METHODS", "PLANTS"]
 
@@ -97,10 +97,9 @@ def _planned_path_O(
     planning fails; the loop builder then reports why). Used only to place the target in the
     arm's world when the task has no ``X_WO`` (a set-up decision, so ground truth is fine)."""
     from diagrams.servo_loops import plan_scenario
-
-    from .analysis import plane_distance
-    from .math.se3 import pose
-    from .scenario import scenario_from_task
+    from vsdrake.math.se3 import pose
+    from vsdrake.sim.metrics import plane_distance
+    from vsdrake.tasks.scenario import scenario_from_task
 
     try:
         plan, _ = plan_scenario(scenario_from_task(suite, task), config.controller,
@@ -121,8 +120,7 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
     animated along the real path and, with the arm, the arm drawn by ``MeshcatVisualizer``.
     """
     from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
-
-    from .scenario import scenario_from_task
+    from vsdrake.tasks.scenario import scenario_from_task
 
     factory = None
     X_WO = None
@@ -166,11 +164,11 @@ def _error_result(task: Task, config: RunConfig, err: Exception, wall: float) ->
 def run_task(suite: TaskSuite, task: Task | str, config: RunConfig) -> dict:
     """Simulate one task and return its result entry (``status: error`` on any failure).
 
-    Besides the metrics of :func:`~vsdrake.analysis.compute_metrics`, every entry (errors
+    Besides the metrics of :func:`~vsdrake.sim.metrics.compute_metrics`, every entry (errors
     too) has the task's difficulty ``task_rotation_deg`` and ``task_distance_ratio``
-    (:func:`~vsdrake.analysis.task_geometry`), computed from the task's true poses.
+    (:func:`~vsdrake.sim.metrics.task_geometry`), computed from the task's true poses.
     """
-    from .analysis import task_geometry
+    from vsdrake.sim.metrics import task_geometry
 
     task = suite.task(task) if isinstance(task, str) else task
     result = _run_task(suite, task, config)
@@ -179,8 +177,9 @@ def run_task(suite: TaskSuite, task: Task | str, config: RunConfig) -> dict:
 
 
 def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
-    from .analysis import compute_metrics, save_record
-    from .simulation import simulate
+    from vsdrake.sim.metrics import compute_metrics
+    from vsdrake.sim.record import save_record
+    from vsdrake.sim.simulate import simulate
 
     wall0 = time.perf_counter()
     try:
@@ -198,7 +197,7 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
         record = simulate(loop, config.options)
         result = compute_metrics(record)
         if config.plant == "arm":
-            from .arm_metrics import record_joint_metrics
+            from vsdrake.sim.arm_metrics import record_joint_metrics
 
             result.update(record_joint_metrics(record))
         result["wall_time_s"] = time.perf_counter() - wall0
@@ -210,7 +209,7 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
             path = Path(config.save_logs) / f"{task.name}_{config.method}.npz"
             result["log_file"] = str(save_record(record, path))
         if config.plots:
-            from .figures import save_run_figures
+            from vsdrake.plots.figure_sets import save_run_figures
 
             result["plot_files"] = [str(p) for p in save_run_figures(record, config.plots)]
         extra = getattr(loop, "extra_metrics", None)
@@ -225,8 +224,7 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
 def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 200) -> dict:
     """Plan one task from its synthesised images; the ``plans`` entry of ``vsdrake plan``."""
     from diagrams.servo_loops import plan_scenario
-
-    from .scenario import scenario_from_task
+    from vsdrake.tasks.scenario import scenario_from_task
 
     sc = scenario_from_task(
         suite,

@@ -1,7 +1,7 @@
 """Run a task suite in parallel through a ``concurrent.futures.Executor``, streaming results.
 
 :func:`run_suite` is what ``vsdrake run`` executes. Each task is one call of a task function
-(by default :func:`vsdrake.runner.run_task`) on a one-task copy of the suite, submitted to
+(by default :func:`vsdrake.app.runner.run_task`) on a one-task copy of the suite, submitted to
 
 * a local :class:`~concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
   (``spawn`` start method: no fork of a process holding Drake or threads), the default;
@@ -62,10 +62,10 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
 
-from .analysis import task_geometry
-from .jsonio import dumps, write_json
-from .runner import RunConfig, run_task
-from .tasks import Task, TaskSuite
+from vsdrake.app.runner import RunConfig, run_task
+from vsdrake.jsonio import dumps, write_json
+from vsdrake.sim.metrics import task_geometry
+from vsdrake.tasks import Task, TaskSuite
 
 __all__ = ["run_suite", "stream_path", "read_stream", "TaskFn", "ResultCallback"]
 

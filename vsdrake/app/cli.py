@@ -7,11 +7,11 @@ import logging
 import os
 import sys
 
-from .jsonio import write_json
-from .math.servo import DEPTH_MODES, ControllerConfig
-from .runner import METHODS, PLANTS, RunConfig, plan_task
-from .simulation import RunOptions
-from .tasks import TaskFileError, load_tasks
+from vsdrake.app.runner import METHODS, PLANTS, RunConfig, plan_task
+from vsdrake.jsonio import write_json
+from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
+from vsdrake.sim.simulate import RunOptions
+from vsdrake.tasks import TaskFileError, load_tasks
 
 log = logging.getLogger("vsdrake")
 
@@ -95,7 +95,7 @@ def cmd_plan(args) -> int:
         print(f"  {p['name']}: {line} {p.get('duration_s', float('nan')):.2f} s"
               + (f"  warnings: {p['warnings']}" if p["warnings"] else ""))
     if args.figures:
-        from .figures import save_plan_figures
+        from vsdrake.plots.figure_sets import save_plan_figures
 
         for path in save_plan_figures(suite, plans, args.figures):
             print(f"  figure {path}")
@@ -103,7 +103,7 @@ def cmd_plan(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .batch import run_suite, stream_path
+    from vsdrake.app.batch import run_suite, stream_path
 
     suite = load_tasks(args.tasks)
     config = config_from_args(args, args.method)
@@ -136,8 +136,9 @@ def cmd_run(args) -> int:
 
 
 def cmd_tasks(args) -> int:
-    from .suites import builtin_suite, random_suite
-    from .tasks import save_tasks
+    from vsdrake.tasks import save_tasks
+    from vsdrake.tasks.builtin import builtin_suite
+    from vsdrake.tasks.suites import random_suite
 
     if args.kind == "random":
         suite = random_suite(args.n, args.seed, distance_m=(args.distance_min, args.distance_max),
@@ -152,7 +153,7 @@ def cmd_tasks(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report import write_report
+    from vsdrake.app.report import write_report
 
     def edges(text: str, what: str) -> list[float]:
         try:
@@ -219,7 +220,7 @@ def add_run_parser(sub) -> None:
 
 def add_tasks_parser(sub) -> None:
     """``vsdrake tasks random|builtin``."""
-    from .suites import BUILTIN_SUITES
+    from vsdrake.tasks.builtin import BUILTIN_SUITES
 
     t = sub.add_parser("tasks", help="write a task file: random or built-in suite")
     kinds = t.add_subparsers(dest="kind", required=True)
@@ -230,7 +231,7 @@ def add_tasks_parser(sub) -> None:
         "--cone-deg about the target normal, roll about the optical axis ~ U(-r, r), tilt of "
         "the optical axis off the centroid ~ U(0, --tilt-deg). Views with a point behind the "
         "camera or within --margin of the image border are redrawn. Same arguments, same "
-        "file (see vsdrake.suites.random_suite).")
+        "file (see vsdrake.tasks.suites.random_suite).")
     rnd.add_argument("--n", type=int, required=True, help="number of tasks")
     rnd.add_argument("--seed", type=int, default=0, help="random seed")
     rnd.add_argument("--out", required=True, help="task file to write (.json, .yaml)")
@@ -255,7 +256,7 @@ def add_tasks_parser(sub) -> None:
 
 def add_report_parser(sub) -> None:
     """``vsdrake report``."""
-    from .report import DISTANCE_RATIO_BINS, ROTATION_BINS_DEG
+    from vsdrake.app.report import DISTANCE_RATIO_BINS, ROTATION_BINS_DEG
 
     def csv(edges) -> str:
         return ",".join(f"{e:g}" for e in edges)
@@ -275,7 +276,7 @@ def add_report_parser(sub) -> None:
 
 
 def cmd_bench(args) -> int:
-    from .bench import format_bench, run_bench
+    from vsdrake.app.bench import format_bench, run_bench
 
     if args.repeats < 1:
         raise ValueError(f"--repeats must be >= 1, got {args.repeats}")

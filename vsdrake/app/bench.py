@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .jsonio import write_json
-from .math.servo import ControllerConfig
-from .scenario import scenario_from_task
-from .simulation import RunOptions, simulate
-from .suites import builtin_suite
+from vsdrake.jsonio import write_json
+from vsdrake.math.servo import ControllerConfig
+from vsdrake.sim.simulate import RunOptions, simulate
+from vsdrake.tasks.builtin import builtin_suite
+from vsdrake.tasks.scenario import scenario_from_task
 
 __all__ = ["run_bench", "machine_description"]
 
@@ -49,7 +49,7 @@ def machine_description() -> dict:
 
 
 def _planner_cost(scenario, samples: int, repeats: int) -> list[float]:
-    from .math.plan_images import plan_from_images
+    from vsdrake.math.plan_images import plan_from_images
 
     meas = scenario.measurements
     out = []
@@ -63,7 +63,7 @@ def _planner_cost(scenario, samples: int, repeats: int) -> list[float]:
 
 
 def _loop_costs(build, scenario, config, t_end, repeats, factory):
-    from .baseline import numpy_loop_for
+    from vsdrake.sim.baseline import numpy_loop_for
 
     drake, numpy_ = [], []
     for _ in range(repeats):  # interleaved so both see the same machine load
@@ -78,9 +78,9 @@ def _loop_costs(build, scenario, config, t_end, repeats, factory):
 def _throughput(n_tasks: int, workers: int, method: str) -> dict:
     import tempfile
 
-    from .batch import run_suite
-    from .runner import RunConfig
-    from .suites import random_suite
+    from vsdrake.app.batch import run_suite
+    from vsdrake.app.runner import RunConfig
+    from vsdrake.tasks.suites import random_suite
 
     suite = random_suite(n_tasks, seed=0)
     with tempfile.TemporaryDirectory() as tmp:

@@ -5,7 +5,7 @@
 methods; they are pooled by ``method``. A task's difficulty is its rotation angle
 ``task_rotation_deg`` (angle of ``R_OCi^T R_OCd``) and its distance ratio
 ``task_distance_ratio`` (``|p_OCd - c| / |p_OCi - c|``, ``c`` the target centroid), which
-:func:`vsdrake.runner.run_task` adds to every result; for older results they are computed
+:func:`vsdrake.app.runner.run_task` adds to every result; for older results they are computed
 from task files given with ``tasks=`` (by task name).
 
 Per method the summary holds: the number of tasks and of ``converged`` ones, the success
@@ -27,10 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import STATUSES, task_geometry
-from .batch import read_stream
-from .jsonio import json_safe
-from .tasks import load_tasks
+from vsdrake.app.batch import read_stream
+from vsdrake.jsonio import json_safe
+from vsdrake.plots.report_plots import plot_success
+from vsdrake.sim.metrics import STATUSES, task_geometry
+from vsdrake.tasks import load_tasks
 
 __all__ = [
     "ROTATION_BINS_DEG",
@@ -39,7 +40,6 @@ __all__ = [
     "add_task_geometry",
     "summarize",
     "markdown_report",
-    "plot_success",
     "write_report",
 ]
 
@@ -252,37 +252,6 @@ def markdown_report(summary: dict, sources: Sequence[str] = ()) -> str:
             "",
         ]
     return "\n".join(lines)
-
-
-def plot_success(summary: dict, key: str, path: str | os.PathLike) -> Path:
-    """Success rate per bin of ``key`` (``by_rotation_deg`` or ``by_distance_ratio``), one
-    line per method on one figure, written to ``path`` (PNG/SVG/PDF by extension)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(6.0, 4.0), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    labels = []
-    for method, s in summary["methods"].items():
-        bins = s[key]
-        labels = [f"{_edge(b['lo'])}–{_edge(b['hi'])}" for b in bins]
-        y = [np.nan if b["success_rate"] is None else 100.0 * b["success_rate"] for b in bins]
-        ax.plot(range(len(bins)), y, marker="o", label=f"{method} ({s['tasks']} tasks)")
-    ax.set_xticks(range(len(labels)), labels)
-    ax.set_xlabel(
-        "rotation angle between initial and desired view [deg]"
-        if key == "by_rotation_deg"
-        else "distance ratio (desired / initial)"
-    )
-    ax.set_ylabel("success rate [%]")
-    ax.set_ylim(-5.0, 105.0)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    return path
 
 
 def write_report(

@@ -348,12 +348,3 @@ def started_outside_image(suite: TaskSuite, task: Task) -> bool:
     cam = suite.camera_for(task)
     p = projection.project(cam.K, projection.points_in_camera(task.X_OC_initial, suite.points_O))
     return not bool(np.all(projection.inside_bounds(p, cam.image_bounds)))
-
-
-def __getattr__(name: str):
-    """``load_tasks``, ``dump_tasks`` and ``save_tasks`` live in :mod:`vsdrake.taskfile`."""
-    if name in ("load_tasks", "dump_tasks", "save_tasks"):
-        from . import taskfile
-
-        return getattr(taskfile, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
