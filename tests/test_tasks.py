@@ -20,14 +20,15 @@ from vsdrake.tasks import (
     Task,
     TaskFileError,
     TaskSuite,
+    builtin,
     dump_tasks,
     load_tasks,
     save_tasks,
     started_outside_image,
+    suites,
     synthesize_views,
 )
 from vsdrake.tasks.builtin import BUILTIN_SUITES, TASKS_DATA_DIR, builtin_suite
-from vsdrake.tasks import builtin, suites
 
 FRONTAL_1M = se3.pose(np.eye(3), [0.0, 0.0, -1.0]).tolist()
 
@@ -191,6 +192,12 @@ MALFORMED = {
     "missing_camera": (_del(["camera"]), "camera: missing"),
     "missing_K": (_del(["camera", "K"]), "camera: K: missing"),
     "unknown_camera_key": (_set(["camera", "focal"], 1), "camera: unknown key"),
+    "pixel_size_zero": (_set(["camera", "pixel_size"], 0), "camera: pixel_size: must be > 0"),
+    "pixel_size_text": (
+        _set(["camera", "pixel_size"], "1"), "camera: pixel_size: expected a number"),
+    "noise_px_negative": (_set(["camera", "noise_px"], -0.5), "camera: noise_px: must be >= 0"),
+    "noise_px_without_pixel_size": (
+        _set(["camera", "noise_px"], 0.5), "camera: noise_px: 0.5 given without pixel_size"),
     "missing_points": (_del(["target", "points_O"]), "target: points_O: missing"),
     "missing_tasks": (_del(["tasks"]), "tasks: missing"),
     "tasks_not_list": (_set(["tasks"], {"a": 1}), "tasks: expected a list"),
@@ -505,3 +512,14 @@ def test_base_dict_is_valid():
     d = base_dict()
     load_tasks(copy.deepcopy(d))
     assert d == base_dict()  # loading does not mutate the input
+
+
+def test_camera_pixel_size_and_noise_round_trip(tmp_path):
+    d = base_dict()
+    d["camera"]["pixel_size"] = 1e-5
+    d["camera"]["noise_px"] = 0.5
+    suite = load_tasks(d)
+    assert suite.camera.pixel_size == 1e-5 and suite.camera.noise_px == 0.5
+    assert suite.camera.noise_std == pytest.approx(5e-6)
+    assert load_tasks(save_tasks(suite, tmp_path / "s.json")) == suite
+    assert load_tasks(base_dict()).camera.pixel_size is None  # optional

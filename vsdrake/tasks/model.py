@@ -114,10 +114,17 @@ class CameraModel(_Equal):
     """Pinhole camera: intrinsics ``K`` (3, 3) and ``image_bounds`` (2, 2) in K's coordinates.
 
     ``image_bounds = [[u_min, u_max], [v_min, v_max]]`` with ``u_min < u_max``, ``v_min < v_max``.
+    ``pixel_size`` (optional) is the size of one pixel in K's image units: 1 when K is in
+    pixels, 1e-5 for the paper's camera (K = diag(0.01, 0.01, 1), 10 um pixels); it is needed
+    to give noise in pixels and to render the camera (the resolution is the image size over
+    the pixel size). ``noise_px`` (default 0) is the standard deviation of the image noise of
+    this camera in pixels (needs ``pixel_size``).
     """
 
     K: np.ndarray
     image_bounds: np.ndarray
+    pixel_size: float | None = None
+    noise_px: float = 0.0
 
     def __post_init__(self):
         K = projection.validate_intrinsics(_floats(self.K, "K"), "K")
@@ -131,16 +138,37 @@ class CameraModel(_Equal):
                 f"image_bounds: empty or inverted, need u_min < u_max and v_min < v_max, "
                 f"got {b.tolist()}"
             )
+        pixel_size = self.pixel_size
+        if pixel_size is not None:
+            pixel_size = _positive_number(pixel_size, "pixel_size")
+        noise_px = _nonnegative_number(self.noise_px, "noise_px")
+        if noise_px > 0.0 and pixel_size is None:
+            raise TaskFileError(
+                f"noise_px: {noise_px} given without pixel_size (the size of one pixel in K's "
+                "image units: 1 when K is in pixels)"
+            )
         object.__setattr__(self, "K", _frozen(K))
         object.__setattr__(self, "image_bounds", _frozen(b))
+        object.__setattr__(self, "pixel_size", pixel_size)
+        object.__setattr__(self, "noise_px", noise_px)
 
     @property
     def image_size(self) -> np.ndarray:
         """``[u_max - u_min, v_max - v_min]`` in image coordinates."""
         return self.image_bounds[:, 1] - self.image_bounds[:, 0]
 
+    @property
+    def noise_std(self) -> float:
+        """The image noise standard deviation in K's image units (``noise_px * pixel_size``)."""
+        return self.noise_px * self.pixel_size if self.pixel_size is not None else 0.0
+
     def to_dict(self) -> dict:
-        return {"K": self.K.tolist(), "image_bounds": self.image_bounds.tolist()}
+        d = {"K": self.K.tolist(), "image_bounds": self.image_bounds.tolist()}
+        if self.pixel_size is not None:
+            d["pixel_size"] = self.pixel_size
+        if self.noise_px:
+            d["noise_px"] = self.noise_px
+        return d
 
     @classmethod
     def from_dict(cls, d: Any) -> CameraModel:
@@ -149,10 +177,36 @@ class CameraModel(_Equal):
         for key in ("K", "image_bounds"):
             if key not in d:
                 raise TaskFileError(f"{key}: missing")
-        unknown = sorted(set(d) - {"K", "image_bounds"})
+        unknown = sorted(set(d) - set(_CAMERA_KEYS))
         if unknown:
-            raise TaskFileError(f"unknown key(s) {unknown} (expected K, image_bounds)")
-        return cls(K=d["K"], image_bounds=d["image_bounds"])
+            raise TaskFileError(f"unknown key(s) {unknown} (allowed: {', '.join(_CAMERA_KEYS)})")
+        return cls(**{k: d[k] for k in _CAMERA_KEYS if k in d})
+
+
+_CAMERA_KEYS = ("K", "image_bounds", "pixel_size", "noise_px")
+
+
+def _number(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise TaskFileError(f"{key}: expected a number, got {value!r}")
+    x = float(value)
+    if not np.isfinite(x):
+        raise TaskFileError(f"{key}: must be finite, got {x}")
+    return x
+
+
+def _positive_number(value: Any, key: str) -> float:
+    x = _number(value, key)
+    if not x > 0.0:
+        raise TaskFileError(f"{key}: must be > 0, got {x}")
+    return x
+
+
+def _nonnegative_number(value: Any, key: str) -> float:
+    x = _number(value, key)
+    if x < 0.0:
+        raise TaskFileError(f"{key}: must be >= 0, got {x}")
+    return x
 
 
 def _pose(value: Any, key: str) -> np.ndarray:
