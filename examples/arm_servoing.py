@@ -26,7 +26,8 @@ from matplotlib.figure import Figure
 from diagrams.arm_plant import arm_task_setup
 from diagrams.replay import ServoReplay
 from diagrams.servo_loops import build_planned_ibvs
-from vsdrake.jsonio import dumps
+from vsdrake.filenames import file_in
+from vsdrake.jsonio import write_json
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.plots.plots2d import (
     DPI,
@@ -106,7 +107,7 @@ def save_figures(records: dict[str, SimulationRecord], out: Path, task: str) -> 
     fig = Figure(figsize=(12, 4.5), layout="constrained")
     _plot_joints(*fig.subplots(1, 2), arm)
     fig.suptitle(f"{task}: the arm's joints")
-    paths.append(out / f"{task}_joints.png")
+    paths.append(file_in(out, task, "_joints.png"))
     fig.savefig(paths[-1], dpi=DPI)
 
     fig = Figure(figsize=(11, 4.2), layout="constrained")
@@ -114,14 +115,14 @@ def save_figures(records: dict[str, SimulationRecord], out: Path, task: str) -> 
     plot_linear_velocity(a, arm, "translational velocity")
     plot_angular_velocity(b, arm, "angular velocity")
     fig.suptitle(f"{task}: commanded camera twist on the arm (camera frame)")
-    paths.append(out / f"{task}_twist.png")
+    paths.append(file_in(out, task, "_twist.png"))
     fig.savefig(paths[-1], dpi=DPI)
 
     fig = Figure(figsize=(12, 5.8), layout="constrained")
     for ax, plant in zip(fig.subplots(1, 2), ("free", "arm"), strict=True):
         plot_image_trajectories(ax, records[plant], title=f"{plant} camera")
     fig.suptitle(f"{task}: image trajectories (dashed: planned)")
-    paths.append(out / f"{task}_image_paths.png")
+    paths.append(file_in(out, task, "_image_paths.png"))
     fig.savefig(paths[-1], dpi=DPI)
 
     free = records["free"]
@@ -134,7 +135,7 @@ def save_figures(records: dict[str, SimulationRecord], out: Path, task: str) -> 
     ax.set_ylabel("[mm]")
     ax.grid(True, alpha=0.3)
     ax.set_title(f"{task}: camera position, arm minus free-flying")
-    paths.append(out / f"{task}_path_difference.png")
+    paths.append(file_in(out, task, "_path_difference.png"))
     fig.savefig(paths[-1], dpi=DPI)
     return paths
 
@@ -171,9 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     summary["path_difference"] = camera_path_difference(records["free"], records["arm"])
     summary["figures"] = [str(p) for p in save_figures(records, out, args.task)]
     if replay is not None:
-        html = replay.save_html(args.meshcat or out / f"{args.task}.html")
+        html = replay.save_html(args.meshcat or file_in(out, args.task, ".html"))
         summary["replay_file"] = str(html)
-    (out / "summary.json").write_text(dumps(summary, indent=1))
+    write_json(out / "summary.json", summary)
     arm, diff = summary["arm"], summary["path_difference"]
     for plant in ("free", "arm"):
         s = summary[plant]

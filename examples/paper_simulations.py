@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from diagrams.servo_loops import build_planned_ibvs
-from vsdrake.jsonio import dumps
+from vsdrake.filenames import file_in
+from vsdrake.jsonio import write_json
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
 from vsdrake.plots.figure_sets import save_run_figures
 from vsdrake.sim.metrics import compute_metrics, plane_distance
@@ -72,7 +73,7 @@ def run_simulation(suite, task, args) -> dict:
     options = RunOptions(settle_time_s=args.settle_time, max_time_s=args.max_time)
     replay_file = None
     if args.meshcat:  # 3D replay: Meshcat recording saved as a self-contained HTML file
-        html = Path(args.out) / f"{task.name}.html"
+        html = file_in(args.out, task.name, ".html")
         record, replay_file = simulate_with_replay(
             lambda factory: build_planned_ibvs(scenario, config, camera_plant_factory=factory),
             options,
@@ -142,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         "depth_mode": args.depth_mode,
         "runs": runs,
     }
-    (out / "summary.json").write_text(dumps(summary, indent=1))
+    write_json(out / "summary.json", summary)
     for r in runs:
         print(
             f"{r['name']}: {r['status']} (plan '{r['plan_variant']}', "

@@ -16,13 +16,13 @@ one (ground truth, for this time scale only; ``--distance-guess`` overrides it).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from vsdrake.app.runner import RunConfig, plan_task
+from vsdrake.jsonio import write_json
 from vsdrake.math.projection import bounds_margin
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.plots.figure_sets import save_plan_figures
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         d_i = args.distance_guess or plane_distance(task.X_OC_initial, suite.points_O)
         config = RunConfig(controller=ControllerConfig(distance_guess_m=d_i), policy=args.policy)
         plans.append(plan_task(suite, task, config, args.samples))
-    (out / "plans.json").write_text(json.dumps({"plans": plans}))
+    write_json(out / "plans.json", {"plans": plans}, indent=None)
     figures = save_plan_figures(suite, plans, out)
     summary = {
         "example": NAME,
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         "plans": [plan_summary(suite, p) for p in plans],
         "figures": [str(f) for f in figures],
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    write_json(out / "summary.json", summary)
     for s in summary["plans"]:
         print(
             f"{s['name']}: variant '{s['variant']}' ({s['reason']}), t_f = "

@@ -27,7 +27,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
-from vsdrake.jsonio import dumps
+from vsdrake.jsonio import write_json
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.plots.plots2d import (
     DPI,
@@ -157,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
             "min_rotation_error_deg": float(np.min(rotation_error_deg(rec))),
         }
     summary["figures"] = [str(p) for p in save_figures(records, out)]
-    (out / "summary.json").write_text(dumps(summary, indent=1))
+    write_json(out / "summary.json", summary)
     for m in METHODS:
         s = summary[m]
         print(

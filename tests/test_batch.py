@@ -24,28 +24,28 @@ CALLS: list[str] = []  # names run by fake_task in this process (workers=0)
 
 
 def fake_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
-    """A cheap deterministic task function, steered by ``task.extra`` (module level: picklable).
+    """A cheap deterministic task function, steered by ``task.meta`` (module level: picklable).
 
-    ``extra["flag"]``: a path that exists while the task sleeps ``extra["sleep"]`` seconds.
-    ``extra["wait_for"]``: wait (up to 1 s) for this path to exist. ``extra["raise"]``: raise
-    ValueError. ``extra["kill_once"]``: a marker path; kill the own
-    worker process if the marker does not exist yet (creating it). ``extra["kill"]``: always
+    ``meta["flag"]``: a path that exists while the task sleeps ``meta["sleep"]`` seconds.
+    ``meta["wait_for"]``: wait (up to 1 s) for this path to exist. ``meta["raise"]``: raise
+    ValueError. ``meta["kill_once"]``: a marker path; kill the own
+    worker process if the marker does not exist yet (creating it). ``meta["kill"]``: always
     kill the own worker process.
     """
     CALLS.append(task.name)
-    flag, wait_for = task.extra.get("flag"), task.extra.get("wait_for")
+    flag, wait_for = task.meta.get("flag"), task.meta.get("wait_for")
     if flag:
         Path(flag).touch()
-    time.sleep(task.extra.get("sleep", 0.0))
+    time.sleep(task.meta.get("sleep", 0.0))
     if flag:
         Path(flag).unlink()
     deadline = time.monotonic() + 1.0
     while wait_for and not os.path.exists(wait_for) and time.monotonic() < deadline:
         time.sleep(0.01)
-    if task.extra.get("raise"):
+    if task.meta.get("raise"):
         raise ValueError(f"bad task {task.name}")
-    marker = task.extra.get("kill_once")
-    if task.extra.get("kill") or (marker and not os.path.exists(marker)):
+    marker = task.meta.get("kill_once")
+    if task.meta.get("kill") or (marker and not os.path.exists(marker)):
         if marker:
             Path(marker).touch()
         time.sleep(0.2)  # let the other tasks get in flight
@@ -62,10 +62,10 @@ def fake_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
 
 
 def fake_suite(n: int, **extras: dict) -> TaskSuite:
-    """``n`` tasks ``t0..``; ``extras[name]`` becomes that task's ``extra``."""
+    """``n`` tasks ``t0..``; ``extras[name]`` becomes that task's ``meta``."""
     base = random_suite(n, 7)
     tasks = tuple(
-        Task(f"t{i}", t.X_OC_initial, t.X_OC_desired, extra=extras.get(f"t{i}", {}))
+        Task(f"t{i}", t.X_OC_initial, t.X_OC_desired, meta=extras.get(f"t{i}", {}))
         for i, t in enumerate(base.tasks)
     )
     return TaskSuite(base.camera, base.points_O, tasks)

@@ -73,7 +73,7 @@ def test_random_options_reach_the_distribution(tmp_path):
             p_C = projection.points_in_camera(X, suite.points_O)
             assert np.all(p_C[:, 2] > 0.0)  # in front of the camera
             assert np.all(projection.inside_bounds(projection.project(cam.K, p_C), inner))
-        s = t.extra["sample"]
+        s = t.meta["sample"]
         assert all(abs(v["roll_deg"]) <= 30.0 and 0.0 <= v["tilt_deg"] <= 5.0 for v in s.values())
 
 
@@ -81,7 +81,7 @@ def test_random_covers_rolls_up_to_180_deg(tmp_path):
     out = tmp_path / "t.json"
     assert main(["tasks", "random", "--n", "200", "--seed", "0", "--out", str(out)]) == 0
     rolls = [
-        t.extra["sample"][v]["roll_deg"]
+        t.meta["sample"][v]["roll_deg"]
         for t in load_tasks(out).tasks
         for v in ("initial", "desired")
     ]
@@ -91,7 +91,7 @@ def test_random_covers_rolls_up_to_180_deg(tmp_path):
 def test_random_rejects_bad_parameters(tmp_path, capsys):
     out = tmp_path / "t.json"
     assert main(["tasks", "random", "--n", "2", "--cone-deg", "95", "--out", str(out)]) == 2
-    assert "random_suite" in capsys.readouterr().err and not out.exists()
+    assert "--cone-deg" in capsys.readouterr().err and not out.exists()
     # a camera far too close for the field of view: no valid view
     assert (
         main(
@@ -112,7 +112,7 @@ def test_random_rejects_bad_parameters(tmp_path, capsys):
         )
         == 2
     )
-    assert "no valid view" in capsys.readouterr().err
+    assert "no valid initial view" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["tasks", "random", "--out", str(out)])  # --n is required
 

@@ -25,10 +25,24 @@ def check_pngs(directory: Path, names: list[str]) -> None:
         assert path.stat().st_size > 5000, f"{path} is suspiciously small"
 
 
-@pytest.mark.parametrize("name", ["paper_simulations", "roll_180", "plan_paper_tasks"])
-def test_example_default_out_dir(name):
-    args = load_example(name).build_parser().parse_args([])
-    assert args.out == f"out/{name}"
+def _strict(text: str):
+    """Parse JSON refusing NaN / Infinity (what strict readers such as JavaScript do)."""
+
+    def refuse(token):
+        raise ValueError(f"non-strict JSON token {token}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_examples_write_strict_json(tmp_path, monkeypatch):
+    """A non-finite number in a result is written as null, not as the non-JSON `NaN`."""
+    ex = load_example("plan_paper_tasks")
+    plan_task = ex.plan_task
+    monkeypatch.setattr(ex, "plan_task", lambda *a: {**plan_task(*a), "probe": float("nan")})
+    assert ex.main(["--out", str(tmp_path), "--samples", "20"]) == 0
+    plans = _strict((tmp_path / "plans.json").read_text())["plans"]
+    assert [p["probe"] for p in plans] == [None, None]
+    _strict((tmp_path / "summary.json").read_text())
 
 
 def test_paper_simulations(tmp_path, capsys):

@@ -18,7 +18,7 @@ LAYERS = (
     "vsdrake.systems",
     "vsdrake.tasks",
     "vsdrake.math",
-    "vsdrake.base",  # vsdrake/__init__.py, conventions.py, jsonio.py
+    "vsdrake.base",  # vsdrake/__init__.py, conventions.py, jsonio.py, filenames.py
 )
 
 
@@ -33,7 +33,7 @@ def _layer(module: str) -> str:
     for layer in LAYERS[:-1]:
         if module == layer or module.startswith(layer + "."):
             return layer
-    if module in ("vsdrake", "vsdrake.conventions", "vsdrake.jsonio"):
+    if module in ("vsdrake", "vsdrake.conventions", "vsdrake.jsonio", "vsdrake.filenames"):
         return "vsdrake.base"
     raise AssertionError(f"module {module} is in no layer: add its package to LAYERS")
 

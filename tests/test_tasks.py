@@ -109,20 +109,18 @@ def test_load_dict_resolves_default_auxiliary_offset():
 def test_round_trip_exact(tmp_path, ext):
     d = base_dict()
     d["meta"] = {"description": "test", "nested": {"x": [1, 2.5]}}
-    d["provenance"] = {"by": "test"}  # unknown top-level key -> TaskSuite.extra
-    d["tasks"][0]["note"] = "kept"  # unknown task key -> Task.extra
-    d["tasks"][0]["t_f_s"] = 12.5
+    d["tasks"][0]["meta"] = {"note": "kept", "t_f_s": 12.5}
     for s in (load_tasks(d), suites.random_suite(5, 3), builtin_suite("paper")):
         path = save_tasks(s, tmp_path / f"s.{ext}")
         again = load_tasks(path)
         assert again == s
         assert dump_tasks(again) == dump_tasks(s)
     s = load_tasks(d)
-    assert s.extra == {"provenance": {"by": "test"}}
-    assert s.task("a").extra == {"note": "kept", "t_f_s": 12.5}
+    assert s.meta == d["meta"]
+    assert s.task("a").meta == {"note": "kept", "t_f_s": 12.5}
     out = dump_tasks(s)
-    assert out["meta"] == d["meta"] and out["provenance"] == d["provenance"]
-    assert out["tasks"][0]["note"] == "kept"
+    assert out["meta"] == d["meta"]
+    assert out["tasks"][0]["meta"]["note"] == "kept"
     assert "X_WO" not in out["tasks"][0] and "X_WO" in out["tasks"][1]
 
 
@@ -331,8 +329,8 @@ def test_suite_built_in_code_is_validated():
         TaskSuite(s.camera, s.points_O, (t, t))
     with pytest.raises(TaskFileError, match="task 'x': X_OC_initial: expected a 4x4"):
         Task("x", np.eye(3), np.eye(4))
-    with pytest.raises(TaskFileError, match="task 'x': extra: reserved key"):
-        Task("x", np.eye(4), np.eye(4), extra={"X_WO": 1})
+    with pytest.raises(TaskFileError, match="task 'x': meta: expected an object"):
+        Task("x", np.eye(4), np.eye(4), meta=["not", "an", "object"])
 
 
 # --------------------------------------------------------------------------- views
@@ -401,7 +399,7 @@ def test_paper_suite_matches_section_vi():
     assert s.camera_for(sim1) is s.camera
     # Sim 2: initial view reaches ~20.3 mm, hence the documented override.
     sim2 = s.task("paper_sim2")
-    assert "note" in sim2.extra and "25 mm" in sim2.extra["note"]
+    assert "note" in sim2.meta and "25 mm" in sim2.meta["note"]
     np.testing.assert_allclose(s.camera_for(sim2).image_bounds, [[-0.025, 0.025]] * 2)
     np.testing.assert_allclose(np.abs(synthesize_views(s, sim2).initial).max(), 0.0203, atol=1e-4)
 
@@ -471,7 +469,7 @@ def test_random_suite_distribution_and_validity():
             cone.append(np.rad2deg(np.arccos(-c[2] / np.linalg.norm(c))))
             tilt.append(np.rad2deg(np.arccos(np.clip(X[:3, 2] @ (-c) / dist[-1], -1, 1))))
             roll.append(_roll_deg(X, centre))
-            sample = t.extra["sample"][view]
+            sample = t.meta["sample"][view]
             assert sample["distance_m"] == pytest.approx(dist[-1])
             assert sample["view_angle_deg"] == pytest.approx(cone[-1], abs=1e-7)
             assert sample["tilt_deg"] == pytest.approx(tilt[-1], abs=1e-6)
@@ -495,9 +493,9 @@ def test_random_suite_rejection_and_errors():
     s = suites.random_suite(30, 2, camera=narrow)
     assert s.meta["rejected_views"] > 0  # the 640x480 camera cannot hold every draw at 0.5 m
     assert all(views_inside(s, t, margin=0.0199) for t in s.tasks)
-    with pytest.raises(ValueError, match="no valid view"):
+    with pytest.raises(ValueError, match="no valid initial view for task 0 in 50 draws"):
         suites.random_suite(1, 0, distance_m=(0.05, 0.06), max_tries=50)
-    with pytest.raises(ValueError, match="need n >= 1"):
+    with pytest.raises(ValueError, match="cone_deg"):
         suites.random_suite(1, 0, cone_deg=95)
     with pytest.raises(ValueError, match="z_O = 0"):
         suites.random_suite(1, 0, points_O=suites.DEFAULT_POINTS_O + [0, 0, 0.1])

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vsdrake.filenames import check_name, file_in
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.sim.simulate import RunOptions
 from vsdrake.tasks import Task, TaskSuite
@@ -84,10 +85,10 @@ def replay_path(template: str | Path, task_name: str) -> Path:
     ``run_arm_roll_180.html``). Always per task: the batch runner hands :func:`run_task` a
     one-task copy of the suite, so the suite size is unknown here."""
     text = str(template)
-    if "{name}" in text:
-        return Path(text.replace("{name}", task_name))
+    if "{name}" in text:  # a safe name (vsdrake.filenames): it adds no directory level
+        return Path(text.replace("{name}", check_name(task_name, "task name")))
     template = Path(text)
-    return template.with_name(f"{template.stem}_{task_name}{template.suffix or '.html'}")
+    return file_in(template.parent, f"{template.stem}_{task_name}", template.suffix or ".html")
 
 
 def _planned_path_O(
@@ -206,7 +207,7 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
             path = replay_path(config.meshcat, task.name)
             result["replay_file"] = str(replay.save_html(path))
         if config.save_logs:
-            path = Path(config.save_logs) / f"{task.name}_{config.method}.npz"
+            path = file_in(config.save_logs, task.name, f"_{config.method}.npz")
             result["log_file"] = str(save_record(record, path))
         if config.plots:
             from vsdrake.plots.figure_sets import save_run_figures

@@ -172,22 +172,47 @@ def invert_pose(X_AB: np.ndarray) -> np.ndarray:
     return X
 
 
-def validate_pose(X: np.ndarray, name: str = "pose", tol: float = 1e-6) -> np.ndarray:
-    """Return ``X`` as a float (4, 4) array, or raise ``ValueError`` if it is not rigid.
+#: Largest ``||R^T R - I||_F`` :func:`validate_pose` accepts (and re-orthonormalises). A rotation
+#: written to 5 decimals (entry errors <= 5e-6) is at most 3e-5 off; one to 3 decimals, or a
+#: typo, is typically 1e-3 off or more and refused.
+ROTATION_TOLERANCE = 1e-4
+_EXACT = 1e-12  # below this a rotation is kept bit for bit (so load(dump(x)) == x)
 
-    Checks the shape, finiteness, the last row ``[0, 0, 0, 1]``, ``R^T R = I`` and
-    ``det R = +1`` (within ``tol``).
+
+def validate_pose(X: np.ndarray, name: str = "pose", tol: float = ROTATION_TOLERANCE) -> np.ndarray:
+    """Return ``X`` as a float (4, 4) rigid transform, or raise ``ValueError`` if it is not one.
+
+    Checks the shape, finiteness and the last row ``[0, 0, 0, 1]`` (within 1e-9). The 3x3
+    block ``R`` must be a rotation up to rounding: ``det R > 0`` and
+    ``e = ||R^T R - I||_F <= tol`` (default :data:`ROTATION_TOLERANCE`); if ``e > 1e-12`` it
+    is replaced by the nearest rotation (Frobenius norm, ``U V^T`` from the SVD ``R = U S V^T``),
+    which moves it by about ``e / 2``. The message gives ``e`` otherwise. The input is not
+    modified; the last row is returned exactly ``[0, 0, 0, 1]``.
     """
-    X = np.asarray(X, dtype=float)
+    X = np.array(X, dtype=float)
     if X.shape != (4, 4):
         raise ValueError(f"{name}: expected a 4x4 matrix, got shape {X.shape}")
     if not np.all(np.isfinite(X)):
         raise ValueError(f"{name}: contains NaN or inf")
-    if not np.allclose(X[3], [0.0, 0.0, 0.0, 1.0], atol=tol):
+    if not np.allclose(X[3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=1e-9):
         raise ValueError(f"{name}: last row must be [0, 0, 0, 1], got {X[3].tolist()}")
+    X[3] = [0.0, 0.0, 0.0, 1.0]
     R = X[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=tol) or np.linalg.det(R) < 0.0:
-        raise ValueError(f"{name}: the 3x3 block is not a rotation (non-rigid transform)")
+    det = float(np.linalg.det(R))
+    if det <= 0.0:
+        raise ValueError(
+            f"{name}: the 3x3 block is not a rotation (non-rigid transform): det R = {det:.6g} "
+            "(a reflection or degenerate)"
+        )
+    err = float(np.linalg.norm(R.T @ R - np.eye(3)))
+    if err > tol:
+        raise ValueError(
+            f"{name}: the 3x3 block is not a rotation (non-rigid transform): "
+            f"|R^T R - I| = {err:.3g} > {tol:g} (rounding errors up to {tol:g} are accepted)"
+        )
+    if err > _EXACT:
+        U, _, Vt = np.linalg.svd(R)
+        X[:3, :3] = U @ Vt
     return X
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from vsdrake.filenames import check_name, file_in
 from vsdrake.plots.plots2d import (
     DPI,
     plot_angular_velocity,
@@ -44,7 +45,7 @@ def save_run_figures(record: SimulationRecord, directory: str | Path) -> list[Pa
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     info = record.info
-    stem = f"{info.get('name', 'run')}_{info.get('method', 'run')}"
+    stem = check_name(f"{info.get('name', 'run')}_{info.get('method', 'run')}")
     head = f"{info.get('name', '')} ({info.get('method', '')})"
     out = []
 
@@ -53,21 +54,21 @@ def save_run_figures(record: SimulationRecord, directory: str | Path) -> list[Pa
     plot_record_view(a, record, "initial", "a) initial view")
     plot_record_view(b, record, "desired", "b) desired view")
     fig.suptitle(f"{head}: views")
-    out.append(_save(fig, directory / f"{stem}_views.png"))
+    out.append(_save(fig, file_in(directory, stem, "_views.png")))
 
     fig = Figure(figsize=(11, 4.2), layout="constrained")
     a, b = fig.subplots(1, 2)
     plot_linear_velocity(a, record, "c) translational velocity (camera frame)")
     plot_angular_velocity(b, record, "d) angular velocity (camera frame)")
     fig.suptitle(f"{head}: camera twist")
-    out.append(_save(fig, directory / f"{stem}_velocities.png"))
+    out.append(_save(fig, file_in(directory, stem, "_velocities.png")))
 
     fig = Figure(figsize=(11, 4.2), layout="constrained")
     a, b = fig.subplots(1, 2)
     plot_image_errors(a, record, "a) image errors")
     plot_depth_errors(b, record, f"b) depth-estimate errors ({info.get('depth_mode', '')} law)")
     fig.suptitle(f"{head}: errors")
-    out.append(_save(fig, directory / f"{stem}_errors.png"))
+    out.append(_save(fig, file_in(directory, stem, "_errors.png")))
 
     fig = Figure(figsize=(12, 5.8), layout="constrained")
     a = fig.add_subplot(1, 2, 1)
@@ -75,7 +76,7 @@ def save_run_figures(record: SimulationRecord, directory: str | Path) -> list[Pa
     plot_image_trajectories(a, record, title="c) image trajectories")
     plot_camera_path_3d(b, record, "d) camera path (object frame)")
     fig.suptitle(f"{head}: trajectories")
-    out.append(_save(fig, directory / f"{stem}_paths.png"))
+    out.append(_save(fig, file_in(directory, stem, "_paths.png")))
     return out
 
 
@@ -93,7 +94,7 @@ def save_plan_figures(suite, plans, directory: str | Path) -> list[Path]:
         if "error" in plan or "features_desired" not in plan:
             log.warning("plan %s has no trajectory; no figure", plan.get("name"))
             continue
-        name = plan["name"]
+        name = check_name(plan["name"], "plan name")
         try:
             task = suite.task(name)
             camera = suite.camera_for(task)
@@ -112,5 +113,5 @@ def save_plan_figures(suite, plans, directory: str | Path) -> list[Path]:
             f"{name}: plan '{plan.get('variant', '')}'"
             + (f", $t_f$ = {dur:.2f} s" if dur is not None else "")
         )
-        out.append(_save(fig, directory / f"{name}_plan.png"))
+        out.append(_save(fig, file_in(directory, name, "_plan.png")))
     return out

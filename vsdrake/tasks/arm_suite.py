@@ -64,7 +64,7 @@ def arm_suite() -> TaskSuite:
             _scaled(paper.X_OC_desired, s),
             X_WO=ARM_TARGET_X_WO,
             camera=PAPER_CAMERA,
-            extra={
+            meta={
                 "description": f"paper Simulation 1 with translations and target x {s}",
                 "source": f"{paper_file.meta['source']}, Simulation 1",
             },
@@ -86,7 +86,7 @@ def arm_suite() -> TaskSuite:
                 _scaled(t.X_OC_initial, s),
                 _scaled(t.X_OC_desired, s),
                 X_WO=ARM_TARGET_X_WO,
-                extra={"description": f"canonical '{name}' x {s}: {t.extra['description']}"},
+                meta={"description": f"canonical '{name}' x {s}: {t.meta['description']}"},
             )
         )
     return TaskSuite(

@@ -12,13 +12,15 @@ from typing import Any
 import yaml
 
 from vsdrake.tasks.model import (
-    _TASK_KEYS,
-    _TOP_KEYS,
+    SUITE_KEYS,
+    TARGET_KEYS,
+    TASK_KEYS,
     CameraModel,
     Task,
     TaskFileError,
     TaskSuite,
     _context,
+    check_keys,
 )
 
 __all__ = ["load_tasks", "dump_tasks", "save_tasks"]
@@ -33,6 +35,7 @@ def _task_from_dict(d: Any, index: int) -> Task:
     if not isinstance(name, str) or not name:
         raise TaskFileError(f"task {index}: name: must be a non-empty string, got {name!r}")
     label = f"task {name!r}"
+    check_keys(d, TASK_KEYS, f"{label}: ")
     for key in ("X_OC_initial", "X_OC_desired"):
         if key not in d:
             raise TaskFileError(f"{label}: {key}: missing")
@@ -47,13 +50,23 @@ def _task_from_dict(d: Any, index: int) -> Task:
         auxiliary_offset_C=d.get("auxiliary_offset_C"),
         X_WO=d.get("X_WO"),
         camera=camera,
-        extra={k: copy.deepcopy(v) for k, v in d.items() if k not in _TASK_KEYS},
+        meta=_meta(d, f"{label}: meta"),
     )
+
+
+def _meta(d: dict, label: str) -> dict:
+    meta = d.get("meta")
+    if meta is None:
+        return {}
+    if not isinstance(meta, dict):
+        raise TaskFileError(f"{label}: expected an object, got {type(meta).__name__}")
+    return copy.deepcopy(meta)
 
 
 def _suite_from_dict(d: Any) -> TaskSuite:
     if not isinstance(d, dict):
         raise TaskFileError(f"top level: expected an object, got {type(d).__name__}")
+    check_keys(d, SUITE_KEYS, "top level: ")
     for key in ("camera", "target", "tasks"):
         if key not in d:
             raise TaskFileError(f"{key}: missing")
@@ -62,20 +75,15 @@ def _suite_from_dict(d: Any) -> TaskSuite:
     target = d["target"]
     if not isinstance(target, dict) or "points_O" not in target:
         raise TaskFileError("target: points_O: missing")
-    if set(target) != {"points_O"}:
-        raise TaskFileError(f"target: unknown key(s) {sorted(set(target) - {'points_O'})}")
+    check_keys(target, TARGET_KEYS, "target: ")
     if not isinstance(d["tasks"], list):
         raise TaskFileError(f"tasks: expected a list, got {type(d['tasks']).__name__}")
     tasks = [_task_from_dict(t, i) for i, t in enumerate(d["tasks"])]
-    meta = d.get("meta", {})
-    if meta is None:
-        meta = {}
     return TaskSuite(
         camera=camera,
         points_O=target["points_O"],
         tasks=tuple(tasks),
-        meta=copy.deepcopy(meta),
-        extra={k: copy.deepcopy(v) for k, v in d.items() if k not in _TOP_KEYS},
+        meta=_meta(d, "meta"),
     )
 
 
@@ -123,7 +131,8 @@ def dump_tasks(suite: TaskSuite) -> dict:
             d["X_WO"] = t.X_WO.tolist()
         if t.camera is not None:
             d["camera"] = t.camera.to_dict()
-        d.update(copy.deepcopy(t.extra))
+        if t.meta:
+            d["meta"] = copy.deepcopy(t.meta)
         tasks.append(d)
     out = {
         "camera": suite.camera.to_dict(),
@@ -132,7 +141,6 @@ def dump_tasks(suite: TaskSuite) -> dict:
     }
     if suite.meta:
         out["meta"] = copy.deepcopy(suite.meta)
-    out.update(copy.deepcopy(suite.extra))
     return out
 
 

@@ -1,20 +1,26 @@
 """Task files: camera, planar target and start/goal camera poses (numpy + pyyaml only).
 
-The format is the contract of ``/work/shared/design/interfaces.md``; JSON (``.json``) and YAML
-(``.yaml``/``.yml``) hold the same structure::
+The format (the README's "Task files" section; the method in ``docs/method.md``): JSON
+(``.json``) and YAML (``.yaml``/``.yml``) hold the same structure::
 
-    camera:  {K: 3x3, image_bounds: [[u_min, u_max], [v_min, v_max]]}
+    camera:  {K: 3x3, image_bounds: [[u_min, u_max], [v_min, v_max]],
+              pixel_size, noise_px}       # the last two optional, see CameraModel
     target:  {points_O: N x 3}            # N >= 4, coplanar, no 3 collinear [m]
-    tasks:   [{name, X_OC_initial: 4x4, X_OC_desired: 4x4,
+    tasks:   [{name,                      # see vsdrake.filenames.NAME_PATTERN
+               X_OC_initial: 4x4, X_OC_desired: 4x4,
                auxiliary_offset_C: 3      # optional, see DEFAULT_AUXILIARY_OFFSET_FRACTION
                X_WO: 4x4                  # optional: target pose in the world (arm plants)
                camera: {K, image_bounds}  # optional: per-task override of the file's camera
-               ...}]                      # any other task key is kept verbatim in Task.extra
-    meta:    {...}                        # optional, free-form (description, generator, ...)
+               meta: {...}}]              # optional, free-form, kept verbatim in Task.meta
+    meta:    {...}                        # optional, free-form, kept verbatim in TaskSuite.meta
 
-Any other top-level key is kept verbatim in ``TaskSuite.extra``; unknown keys inside ``camera``
-and ``target`` are rejected (they are most likely typos). ``X_OC`` is the camera pose in the
-object frame, ``p_O = R p_C + t``; the object frame's z axis points into the target plane.
+Unknown keys are refused at every level (they are most likely typos: ``Camera`` for
+``camera``); the allowed keys are :data:`SUITE_KEYS`, :data:`TASK_KEYS`, :data:`CAMERA_KEYS`
+and :data:`TARGET_KEYS`, and anything else belongs under a ``meta``. ``X_OC`` is the camera
+pose in the object frame, ``p_O = R p_C + t``; the object frame's z axis points into the
+target plane. Rotations may carry rounding errors up to ``se3.ROTATION_TOLERANCE`` (they are
+re-orthonormalised). Every view (initial, desired, auxiliary) must see all points in front
+of the camera and no three of them collinear in the image (an edge-on view is refused).
 
 Everything is validated when a :class:`TaskSuite` is built (also when built in code), and a
 malformed file raises :class:`TaskFileError` naming the task and the key, e.g.
@@ -32,10 +38,16 @@ from typing import Any
 
 import numpy as np
 
+from vsdrake.filenames import check_name
 from vsdrake.math import projection, se3
+from vsdrake.math.homography import check_no_three_collinear
 
 __all__ = [
+    "CAMERA_KEYS",
     "DEFAULT_AUXILIARY_OFFSET_FRACTION",
+    "SUITE_KEYS",
+    "TARGET_KEYS",
+    "TASK_KEYS",
     "CameraModel",
     "Task",
     "TaskFileError",
@@ -52,8 +64,6 @@ __all__ = [
 #: close to the initial one while giving a well-conditioned second view.
 DEFAULT_AUXILIARY_OFFSET_FRACTION = 0.07
 
-_TASK_KEYS = ("name", "X_OC_initial", "X_OC_desired", "auxiliary_offset_C", "X_WO", "camera")
-_TOP_KEYS = ("camera", "target", "tasks", "meta")
 
 
 class TaskFileError(ValueError):
@@ -177,13 +187,25 @@ class CameraModel(_Equal):
         for key in ("K", "image_bounds"):
             if key not in d:
                 raise TaskFileError(f"{key}: missing")
-        unknown = sorted(set(d) - set(_CAMERA_KEYS))
-        if unknown:
-            raise TaskFileError(f"unknown key(s) {unknown} (allowed: {', '.join(_CAMERA_KEYS)})")
-        return cls(**{k: d[k] for k in _CAMERA_KEYS if k in d})
+        check_keys(d, CAMERA_KEYS)
+        return cls(**{k: d[k] for k in CAMERA_KEYS if k in d})
 
 
-_CAMERA_KEYS = ("K", "image_bounds", "pixel_size", "noise_px")
+#: The keys of a ``camera`` object (the file's or a task's).
+CAMERA_KEYS = ("K", "image_bounds", "pixel_size", "noise_px")
+#: The keys of the ``target`` object.
+TARGET_KEYS = ("points_O",)
+
+
+def check_keys(d: dict, allowed: tuple[str, ...], where: str = "") -> None:
+    """Raise ``TaskFileError`` if ``d`` has a key not in ``allowed`` (saying which are)."""
+    unknown = [k for k in d if k not in allowed]
+    if unknown:
+        hint = "; free-form data goes under 'meta'" if "meta" in allowed else ""
+        raise TaskFileError(
+            f"{where}unknown key(s) {', '.join(map(repr, unknown))} "
+            f"(allowed: {', '.join(allowed)}{hint})"
+        )
 
 
 def _number(value: Any, key: str) -> float:
@@ -226,7 +248,7 @@ class Task(_Equal):
         (:func:`default_auxiliary_offset_C`), which :class:`TaskSuite` resolves.
     X_WO : (4, 4) target pose in the world, or ``None`` (only arm plants need it).
     camera : per-task :class:`CameraModel` override, or ``None`` (use the suite's camera).
-    extra : unknown task keys, kept verbatim (e.g. ``note``).
+    meta : the task's ``meta`` object, free-form, kept verbatim (e.g. ``{"note": ...}``).
     """
 
     name: str
@@ -235,12 +257,11 @@ class Task(_Equal):
     auxiliary_offset_C: np.ndarray | None = None
     X_WO: np.ndarray | None = None
     camera: CameraModel | None = None
-    extra: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if not isinstance(self.name, str) or not self.name:
-            raise TaskFileError(f"task {self.name!r}: name: must be a non-empty string")
         with _context(f"task {self.name!r}"):
+            check_name(self.name, "name")
             object.__setattr__(self, "X_OC_initial", _pose(self.X_OC_initial, "X_OC_initial"))
             object.__setattr__(self, "X_OC_desired", _pose(self.X_OC_desired, "X_OC_desired"))
             if self.auxiliary_offset_C is not None:
@@ -256,12 +277,9 @@ class Task(_Equal):
                 object.__setattr__(self, "X_WO", _pose(self.X_WO, "X_WO"))
             if self.camera is not None and not isinstance(self.camera, CameraModel):
                 raise ValueError(f"camera: expected a CameraModel, got {type(self.camera)}")
-            if not isinstance(self.extra, dict):
-                raise ValueError("extra: expected a dict")
-            reserved = sorted(set(self.extra) & set(_TASK_KEYS))
-            if reserved:
-                raise ValueError(f"extra: reserved key(s) {reserved}")
-        object.__setattr__(self, "extra", dict(self.extra))
+            if not isinstance(self.meta, dict):
+                raise ValueError(f"meta: expected an object, got {type(self.meta).__name__}")
+        object.__setattr__(self, "meta", dict(self.meta))
 
     @property
     def X_OC_auxiliary(self) -> np.ndarray:
@@ -279,6 +297,12 @@ class Task(_Equal):
         }
 
 
+#: The keys of one task object (``meta`` is free-form).
+TASK_KEYS = (
+    "name", "X_OC_initial", "X_OC_desired", "auxiliary_offset_C", "X_WO", "camera", "meta",
+)
+
+
 def default_auxiliary_offset_C(X_OC_initial: np.ndarray, points_O: np.ndarray) -> np.ndarray:
     """Default auxiliary offset (3,) [m]: :data:`DEFAULT_AUXILIARY_OFFSET_FRACTION` times the
     distance from the initial camera centre to the target centroid, along the camera x axis."""
@@ -294,6 +318,19 @@ def _depths_positive(X_OC: np.ndarray, points_O: np.ndarray, what: str) -> None:
         raise ValueError(f"{what}: point {j} is behind the camera (Z = {Z[j]:.6g} m)")
 
 
+def _check_view(X_OC: np.ndarray, points_O: np.ndarray, K: np.ndarray, what: str) -> None:
+    """All points in front of the camera and no three collinear in the image (the test the
+    homography estimation applies at run time, with the same tolerance)."""
+    _depths_positive(X_OC, points_O, what)
+    p = projection.project(K, projection.points_in_camera(X_OC, points_O))
+    try:
+        check_no_three_collinear(p, what)
+    except ValueError as e:
+        raise ValueError(
+            f"{e}: an edge-on view (the camera (nearly) in the target plane) cannot be used"
+        ) from None
+
+
 _VIEW_KEY = {
     "initial": "X_OC_initial",
     "desired": "X_OC_desired",
@@ -306,16 +343,15 @@ class TaskSuite(_Equal):
     """A camera, a planar target and a tuple of tasks (what one task file holds).
 
     On construction every task's ``auxiliary_offset_C`` default is resolved and everything is
-    validated: the target, unique names, and all points in front of the camera in the
-    initial, desired and auxiliary views. ``meta`` is the file's ``meta`` object and ``extra``
-    its other unknown top-level keys.
+    validated: the target, unique names (also ignoring case: they name files), and in the
+    initial, desired and auxiliary views all points in front of the camera and no three
+    collinear in the image. ``meta`` is the file's ``meta`` object (free-form).
     """
 
     camera: CameraModel
     points_O: np.ndarray
     tasks: tuple[Task, ...]
     meta: dict = field(default_factory=dict)
-    extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if not isinstance(self.camera, CameraModel):
@@ -335,24 +371,27 @@ class TaskSuite(_Equal):
                 raise TaskFileError(
                     f"task {task.name!r}: name: duplicate (tasks {seen[task.name]} and {i})"
                 )
-            seen[task.name] = i
+            j = seen.get(task.name.casefold())
+            if j is not None:
+                raise TaskFileError(
+                    f"task {task.name!r}: name: differs only in case from task {j} "
+                    f"({tasks[j].name!r}); both would write the same files on a "
+                    "case-insensitive file system"
+                )
+            seen[task.name] = seen[task.name.casefold()] = i
             if task.auxiliary_offset_C is None:
                 task = dataclasses.replace(
                     task, auxiliary_offset_C=default_auxiliary_offset_C(task.X_OC_initial, P)
                 )
+            K = (task.camera or self.camera).K
             with _context(f"task {task.name!r}"):
                 for view, X_OC in task.view_poses().items():
-                    _depths_positive(X_OC, P, f"{_VIEW_KEY[view]}: {view} view")
+                    _check_view(X_OC, P, K, f"{_VIEW_KEY[view]}: {view} view")
             resolved.append(task)
         object.__setattr__(self, "tasks", tuple(resolved))
-        for key in ("meta", "extra"):
-            value = getattr(self, key)
-            if not isinstance(value, dict):
-                raise TaskFileError(f"{key}: expected an object, got {type(value).__name__}")
-            object.__setattr__(self, key, dict(value))
-        clash = sorted(set(self.extra) & set(_TOP_KEYS))
-        if clash:
-            raise TaskFileError(f"extra: reserved key(s) {clash}")
+        if not isinstance(self.meta, dict):
+            raise TaskFileError(f"meta: expected an object, got {type(self.meta).__name__}")
+        object.__setattr__(self, "meta", dict(self.meta))
 
     def camera_for(self, task: Task) -> CameraModel:
         """The task's camera override, else the suite's camera."""
@@ -371,6 +410,10 @@ class TaskSuite(_Equal):
 
     def __len__(self) -> int:
         return len(self.tasks)
+
+
+#: The top-level keys of a task file (``meta`` is free-form).
+SUITE_KEYS = ("camera", "target", "tasks", "meta")
 
 
 @dataclass(frozen=True, eq=False)

@@ -51,8 +51,8 @@ DEFAULT_POINTS_O = square_target(0.2)
 
 
 def _zyz_task(name, t_i, zyz_i, t_d, zyz_d, **kw) -> Task:
-    extra = kw.pop("extra", {})
-    extra["pose_zyz_deg"] = {
+    meta = kw.pop("meta", {})
+    meta["pose_zyz_deg"] = {
         "initial": {"t_m": list(t_i), "angles_deg": list(zyz_i)},
         "desired": {"t_m": list(t_d), "angles_deg": list(zyz_d)},
     }
@@ -60,7 +60,7 @@ def _zyz_task(name, t_i, zyz_i, t_d, zyz_d, **kw) -> Task:
         name,
         se3.pose_from_zyz_deg(t_i, zyz_i),
         se3.pose_from_zyz_deg(t_d, zyz_d),
-        extra=extra,
+        meta=meta,
         **kw,
     )
 
@@ -83,7 +83,7 @@ def paper_suite() -> TaskSuite:
             (-35, 40, 65),
             (1.5, 2.8, -3.0),
             (90, -50, 170),
-            extra={"source": f"{_PAPER}, Simulation 1"},
+            meta={"source": f"{_PAPER}, Simulation 1"},
         ),
         _zyz_task(
             "paper_sim2",
@@ -92,7 +92,7 @@ def paper_suite() -> TaskSuite:
             (0.6, 1.8, -0.1),
             (90, -100, 20),
             camera=sim2_cam,
-            extra={
+            meta={
                 "source": f"{_PAPER}, Simulation 2",
                 "note": "Differs from the paper: its initial view extends to 20.3 mm from the "
                 "image centre, outside the stated 10 mm x 10 mm sensor, so this task "
@@ -169,7 +169,7 @@ def canonical_suite() -> TaskSuite:
         ),
     }
     tasks = tuple(
-        Task(name, X_i, X_d, extra={"description": text}) for name, (X_i, text) in initial.items()
+        Task(name, X_i, X_d, meta={"description": text}) for name, (X_i, text) in initial.items()
     )
     return TaskSuite(
         DEFAULT_CAMERA,
@@ -244,25 +244,26 @@ def random_suite(
 
     ``points_O`` must lie in the plane z_O = 0 (z_O is the normal, pointing into the object).
     The parameters and the number of rejected draws are stored in ``meta``; each task's
-    draws in ``extra["sample"]`` (degrees, metres). Raises ``ValueError`` for invalid
+    draws in ``meta["sample"]`` (degrees, metres). Raises ``ValueError`` for invalid
     parameters or if ``max_tries`` draws of one view all fail.
     """
     camera = DEFAULT_CAMERA if camera is None else camera
     P = DEFAULT_POINTS_O if points_O is None else projection.validate_target_points(points_O)
     lo, hi = (float(x) for x in distance_m)
-    if not (
-        n >= 1
-        and 0.0 < lo <= hi
-        and 0.0 <= cone_deg < 90.0
-        and 0.0 <= roll_deg <= 180.0
-        and 0.0 <= tilt_deg < 90.0
-        and 0.0 <= margin_fraction < 0.5
-        and max_tries >= 1
-    ):
-        raise ValueError(
-            "random_suite: need n >= 1, 0 < d_min <= d_max, 0 <= cone_deg < 90, "
-            "0 <= roll_deg <= 180, 0 <= tilt_deg < 90, 0 <= margin < 0.5"
-        )
+    # (parameter, its `vsdrake tasks random` option, requirement, value, holds)
+    for key, option, need, value, holds in [
+        ("n", "--n", ">= 1", n, n >= 1),
+        ("distance_m", "--distance-min, --distance-max", "0 < min <= max", [lo, hi],
+         0.0 < lo <= hi),
+        ("cone_deg", "--cone-deg", "in [0, 90)", cone_deg, 0.0 <= cone_deg < 90.0),
+        ("roll_deg", "--roll-deg", "in [0, 180]", roll_deg, 0.0 <= roll_deg <= 180.0),
+        ("tilt_deg", "--tilt-deg", "in [0, 90)", tilt_deg, 0.0 <= tilt_deg < 90.0),
+        ("margin_fraction", "--margin", "in [0, 0.5)", margin_fraction,
+         0.0 <= margin_fraction < 0.5),
+        ("max_tries", "--max-tries", ">= 1", max_tries, max_tries >= 1),
+    ]:
+        if not holds:  # also False for NaN
+            raise ValueError(f"random_suite: {key} ({option}): must be {need}, got {value}")
     if np.max(np.abs(P[:, 2])) > 1e-9 * np.max(np.abs(P)):
         raise ValueError("random_suite: points_O must lie in the plane z_O = 0")
     centre = P.mean(axis=0)
@@ -270,15 +271,21 @@ def random_suite(
     rng = np.random.Generator(np.random.PCG64(seed))
     cos_cone = np.cos(np.deg2rad(cone_deg))
     rejected = 0
+    why = {"behind": 0, "outside": 0}  # rejections of the current view, by reason
 
     def ok(X_OC):
         p_C = projection.points_in_camera(X_OC, P)
-        return np.all(p_C[:, 2] > 0.0) and np.all(
-            projection.inside_bounds(projection.project(camera.K, p_C), bounds)
-        )
+        if not np.all(p_C[:, 2] > 0.0):
+            why["behind"] += 1
+            return False
+        if not np.all(projection.inside_bounds(projection.project(camera.K, p_C), bounds)):
+            why["outside"] += 1
+            return False
+        return True
 
-    def draw(with_auxiliary):
+    def draw(with_auxiliary, what):
         nonlocal rejected
+        why.update(behind=0, outside=0)
         for _ in range(max_tries):
             u = rng.random(6)
             s = {
@@ -296,20 +303,23 @@ def random_suite(
                 return X, s
             rejected += 1
         raise ValueError(
-            f"random_suite: no valid view in {max_tries} draws; the camera, "
-            "target and parameters are infeasible (field of view too small?)"
+            f"random_suite: no valid {what} in {max_tries} draws (--max-tries): "
+            f"{why['outside']} with a point outside the image or within --margin "
+            f"{margin_fraction:g} of its border, {why['behind']} with a point behind the camera "
+            "(counting the auxiliary view of initial views); the field of view is too small "
+            f"for the target at --distance-min {lo:g} m, or --cone-deg / --tilt-deg too large"
         )
 
     tasks = []
     for i in range(n):
-        X_i, s_i = draw(True)
-        X_d, s_d = draw(False)
+        X_i, s_i = draw(True, f"initial view for task {i}")
+        X_d, s_d = draw(False, f"desired view for task {i}")
         tasks.append(
             Task(
                 f"random_s{seed}_{i:04d}",
                 X_i,
                 X_d,
-                extra={"sample": {"initial": s_i, "desired": s_d}},
+                meta={"sample": {"initial": s_i, "desired": s_d}},
             )
         )
     meta = {
