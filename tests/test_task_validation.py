@@ -154,8 +154,8 @@ def test_a_nearly_edge_on_initial_view_is_refused_too():
     s = builtin_suite("roll")
     t = s.tasks[0]
     R = se3.rotation_x(np.deg2rad(90.0 - 1e-5))  # optical axis 1e-5 deg off the target plane
-    X = se3.pose(R, [0.0, -1.0 * np.cos(np.deg2rad(1e-5)), -1e-6])
-    with pytest.raises(TaskFileError, match="initial view"):
+    X = se3.pose(R, [0.0, 1.0, -1e-6])
+    with pytest.raises(TaskFileError, match="initial view: three collinear.*edge-on"):
         TaskSuite(s.camera, s.points_O, (Task("grazing", X, t.X_OC_desired),))
 
 

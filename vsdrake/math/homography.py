@@ -34,7 +34,10 @@ _COLLINEAR_TOL = 1e-6  # on height / longest side of every triple of points
 
 @lru_cache(maxsize=64)
 def _triples(n: int) -> np.ndarray:
-    return np.array(list(itertools.combinations(range(n), 3)), dtype=np.intp).reshape(-1, 3)
+    """(C(n, 3), 3) index triples; read-only, as the cached array is shared by all callers."""
+    t = np.array(list(itertools.combinations(range(n), 3)), dtype=np.intp).reshape(-1, 3)
+    t.setflags(write=False)
+    return t
 
 
 def _condition(q: np.ndarray, names: tuple[str, ...], tol: float = _COLLINEAR_TOL):

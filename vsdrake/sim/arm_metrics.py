@@ -42,15 +42,21 @@ class ArmJointLimits:
     lower, upper : position limits [rad]. speed : symmetric speed limits [rad/s].
     """
 
+    __slots__ = ("lower", "upper", "speed")
+
     def __init__(self, lower: np.ndarray, upper: np.ndarray, speed: np.ndarray):
-        self.lower = np.asarray(lower, dtype=float)
-        self.upper = np.asarray(upper, dtype=float)
-        self.speed = np.asarray(speed, dtype=float)
+        for key, value in (("lower", lower), ("upper", upper), ("speed", speed)):
+            a = np.array(value, dtype=float)  # a read-only copy: instances are shared (cached)
+            a.setflags(write=False)
+            object.__setattr__(self, key, a)
         n = self.lower.shape
         if self.upper.shape != n or self.speed.shape != n or np.any(self.lower > self.upper):
             raise ValueError("ArmJointLimits: need lower <= upper and speed of the same shape")
         if np.any(self.speed <= 0.0):
             raise ValueError("ArmJointLimits: speed limits must be > 0")
+
+    def __setattr__(self, key, value):
+        raise AttributeError(f"ArmJointLimits is immutable (cannot set {key!r})")
 
 
 @functools.lru_cache(maxsize=1)
