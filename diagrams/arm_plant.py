@@ -7,10 +7,10 @@ Same contract as the free-flying camera plant (:mod:`diagrams.camera_plants`): i
   (UR5e-like) whose joint actuators are Drake's implicit PD controllers
   (``PdControllerGains``) tracking a desired joint state, with gravity compensation
   (``InverseDynamics`` in gravity-compensation mode) as feed-forward torque;
-* :class:`CameraTwistToJointCommand`, a resolved-rate differential IK that turns the camera's
-  body twist into that desired joint state with Drake's ``DoDifferentialInverseKinematics``
-  (joint position and speed limits respected);
-* :class:`CameraPoseFromState`, forward kinematics of the camera frame C on the flange.
+* :class:`~diagrams.arm_systems.CameraTwistToJointCommand`, a resolved-rate differential IK
+  that turns the camera's body twist into that desired joint state with Drake's
+  ``DoDifferentialInverseKinematics`` (joint position, speed and acceleration limits respected);
+* :class:`~diagrams.arm_systems.CameraPoseFromState`, forward kinematics of the camera frame C.
 
 Signal flow::
 
@@ -25,26 +25,13 @@ plant closes a loop with the IBVS controller without an algebraic loop.
 from __future__ import annotations
 
 import functools
-import logging
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatVisualizer
-from pydrake.math import RigidTransform
-from pydrake.multibody.inverse_kinematics import (
-    DifferentialInverseKinematicsParameters,
-    DifferentialInverseKinematicsStatus,
-    DoDifferentialInverseKinematics,
-)
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import Frame, JointActuatorIndex, PdControllerGains
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import (
-    BasicVector,
-    Diagram,
-    DiagramBuilder,
-    LeafSystem,
-)
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer
 
 from diagrams.arm_model import (
@@ -52,14 +39,11 @@ from diagrams.arm_model import (
     ArmConfig,
     UnreachableError,
     add_arm,
-    joint_velocity_bounds,
-    limit_acceleration,
     make_control_plant,
     place_target,
     solve_camera_ik,
-    twist_body_to_world,
 )
-from vsdrake.math.se3 import quaternion_from_rotation
+from diagrams.arm_systems import CameraPoseFromState, CameraTwistToJointCommand
 
 __all__ = [
     "ArmConfig",
@@ -69,175 +53,6 @@ __all__ = [
     "make_arm_camera_plant",
     "arm_task_setup",
 ]
-
-_log = logging.getLogger(__name__)
-
-
-class CameraTwistToJointCommand(LeafSystem):
-    """Resolved-rate differential IK: camera body twist -> desired joint state (discrete).
-
-    Every ``period`` seconds (at ``t_k = k period``) it samples ``V_WC_C`` and
-
-    1. re-expresses it in the world at the commanded joint positions ``q_k``,
-       ``V_WC_W = [R_WC w; R_WC v]`` (:func:`~diagrams.arm_model.twist_body_to_world`; this
-       overload of ``DoDifferentialInverseKinematics`` wants the world-frame spatial velocity);
-    2. solves Drake's ``DoDifferentialInverseKinematics`` QP for the joint velocities:
-       ``J_WC v = alpha V_WC_W`` with ``0 <= alpha <= 1`` (the direction is kept, the speed
-       scaled down when a limit binds), ``q_min <= q_k + v period <= q_max`` and
-       ``v_lower <= v <= v_upper`` from :func:`diagrams.arm_model.joint_velocity_bounds` (speed
-       limits, and braking room before the position limits);
-    3. limits the change from the previous command to ``a_max period``
-       (:func:`~diagrams.arm_model.limit_acceleration`), a linear blend between the old and new
-       twist.
-
-    The discrete state is ``[q_k, v_k, t_k]`` (13). The reference is the exact integral of the
-    held command, the ramp ``q_d(t) = q_k + v_k (t - t_k)``, ``v_d = v_k``, so the PD sees a
-    continuous reference; ``desired_state = [q_d; v_d]`` depends on the state and time only. A
-    zero twist skips the QP (``v = 0`` up to the deceleration from a previous motion).
-
-    .. pydrake_system::
-
-        name: CameraTwistToJointCommand
-        input_ports:
-        - V_WC_C
-        output_ports:
-        - desired_state
-
-    Parameters
-    ----------
-    plant : finalized MultibodyPlant of the arm (the controller's model); only the arm's 6
-        joints may be in it (``num_positions == 6``).
-    camera_frame : the camera frame C of ``plant``.
-    q_initial : (6,) initial joint positions [rad].
-    period : float, update period [s].
-    velocity_limits : (6,) symmetric joint speed limits [rad/s].
-    acceleration_limits : (6,) symmetric joint acceleration limits [rad/s^2].
-    """
-
-    def __init__(
-        self,
-        plant: MultibodyPlant,
-        camera_frame: Frame,
-        q_initial: np.ndarray,
-        period: float,
-        velocity_limits: np.ndarray,
-        acceleration_limits: np.ndarray,
-    ):
-        super().__init__()
-        n = plant.num_positions()
-        if n != ARM_NUM_JOINTS or plant.num_velocities() != n:
-            raise ValueError(f"expected a {ARM_NUM_JOINTS}-joint arm plant, got {n} positions")
-        self._plant = plant
-        self._frame = camera_frame
-        self._context = plant.CreateDefaultContext()  # scratch kinematics context
-        self._period = float(period)
-        self._n = n
-        p = DifferentialInverseKinematicsParameters(n, n)
-        p.set_time_step(self._period)
-        self._q_lower = plant.GetPositionLowerLimits()
-        self._q_upper = plant.GetPositionUpperLimits()
-        p.set_joint_position_limits((self._q_lower, self._q_upper))
-        self._v_max = np.asarray(velocity_limits, dtype=float).reshape(n)
-        self._a_max = np.asarray(acceleration_limits, dtype=float).reshape(n)
-        self._params = p
-        self._last_status = DifferentialInverseKinematicsStatus.kSolutionFound
-
-        self.DeclareVectorInputPort("V_WC_C", 6)
-        x0 = np.concatenate([np.asarray(q_initial, dtype=float), np.zeros(n), [0.0]])
-        self._state = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareVectorOutputPort(
-            "desired_state",
-            2 * n,
-            self._calc_desired_state,
-            prerequisites_of_calc={self.time_ticket(), self.discrete_state_ticket(self._state)},
-        )
-
-    def _update(self, context, discrete_state) -> None:
-        n = self._n
-        x = context.get_discrete_state(self._state).get_value()
-        q_prev, v_prev, t_prev = x[:n], x[n : 2 * n], x[2 * n]
-        t = context.get_time()
-        q = np.clip(q_prev + v_prev * (t - t_prev), self._q_lower, self._q_upper)
-        V_WC_C = self.get_input_port(0).Eval(context)
-        lower, upper = joint_velocity_bounds(
-            q, self._q_lower, self._q_upper, self._v_max, self._a_max, self._period
-        )
-        v = self._solve(q, v_prev, V_WC_C, lower, upper) if np.any(V_WC_C) else np.zeros(n)
-        v = np.clip(limit_acceleration(v_prev, v, self._a_max, self._period), lower, upper)
-        discrete_state.get_mutable_vector(self._state).set_value(np.concatenate([q, v, [t]]))
-
-    def _solve(self, q, v_prev, V_WC_C, v_lower, v_upper) -> np.ndarray:
-        plant, ctx = self._plant, self._context
-        plant.SetPositions(ctx, q)
-        plant.SetVelocities(ctx, v_prev)
-        R_WC = plant.CalcRelativeTransform(ctx, plant.world_frame(), self._frame).rotation()
-        V_WC_W = twist_body_to_world(R_WC.matrix(), V_WC_C)
-        self._params.set_joint_velocity_limits((v_lower, v_upper))
-        result = DoDifferentialInverseKinematics(plant, ctx, V_WC_W, self._frame, self._params)
-        if result.status != self._last_status:  # log changes only (e.g. stuck at a limit)
-            level = logging.WARNING if result.joint_velocities is None else logging.INFO
-            _log.log(level, "differential IK status: %s at q=%s", result.status, q)
-            self._last_status = result.status
-        if result.joint_velocities is None:
-            return np.zeros(self._n)
-        return np.asarray(result.joint_velocities).reshape(self._n)
-
-    def _calc_desired_state(self, context, output: BasicVector) -> None:
-        n = self._n
-        x = context.get_discrete_state(self._state).get_value()
-        q, v, t_k = x[:n], x[n : 2 * n], x[2 * n]
-        output.SetFromVector(np.concatenate([q + v * (context.get_time() - t_k), v]))
-
-
-class CameraPoseFromState(LeafSystem):
-    """Camera pose from the arm state (forward kinematics of the camera frame C).
-
-    .. pydrake_system::
-
-        name: CameraPoseFromState
-        input_ports:
-        - state
-        output_ports:
-        - X_WC
-        - X_WC_vector
-
-    ``state`` is the arm state ``[q; v]`` (12); ``X_WC`` a ``RigidTransform``;
-    ``X_WC_vector`` = ``[qw, qx, qy, qz, x, y, z]`` with ``qw >= 0``.
-
-    Parameters
-    ----------
-    plant : finalized MultibodyPlant of the arm (the simulated one: the true camera pose).
-    camera_frame : the camera frame C of ``plant``.
-    """
-
-    def __init__(self, plant: MultibodyPlant, camera_frame: Frame):
-        super().__init__()
-        self._plant = plant
-        self._frame = camera_frame
-        self._context = plant.CreateDefaultContext()  # scratch kinematics context
-        nx = plant.num_multibody_states()
-        self.DeclareVectorInputPort("state", nx)
-        self.DeclareAbstractOutputPort(
-            "X_WC", lambda: AbstractValue.Make(RigidTransform()), self._calc_X_WC
-        )
-        self.DeclareVectorOutputPort("X_WC_vector", 7, self._calc_X_WC_vector)
-
-    def _pose(self, context) -> RigidTransform:
-        q = self.get_input_port(0).Eval(context)[: self._plant.num_positions()]
-        self._plant.SetPositions(self._context, q)
-        return self._plant.CalcRelativeTransform(
-            self._context, self._plant.world_frame(), self._frame
-        )
-
-    def _calc_X_WC(self, context, output: AbstractValue) -> None:
-        output.set_value(self._pose(context))
-
-    def _calc_X_WC_vector(self, context, output: BasicVector) -> None:
-        X = self._pose(context)
-        output.SetFromVector(
-            np.concatenate([quaternion_from_rotation(X.rotation().matrix()), X.translation()])
-        )
 
 
 def make_arm_camera_plant(

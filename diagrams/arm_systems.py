@@ -1,0 +1,255 @@
+"""The arm plant's two LeafSystems: resolved-rate differential IK and camera forward kinematics.
+
+Both keep everything that changes in their Context (the joint command in discrete state, the
+solver status too, a scratch ``MultibodyPlant`` context in a cache entry), so several contexts
+of one system (a batch, or threads) never share anything mutable. Used by
+:func:`diagrams.arm_plant.make_arm_camera_plant`.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsParameters,
+    DifferentialInverseKinematicsStatus,
+    DoDifferentialInverseKinematics,
+)
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import BasicVector, CacheEntry, LeafSystem, ValueProducer
+
+from diagrams.arm_model import (
+    ARM_NUM_JOINTS,
+    joint_velocity_bounds,
+    limit_acceleration,
+    twist_body_to_world,
+)
+from vsdrake.math.se3 import quaternion_from_rotation
+
+__all__ = ["CameraTwistToJointCommand", "CameraPoseFromState", "DIFFIK_STATUS"]
+
+_log = logging.getLogger(__name__)
+
+#: The solver statuses by their code in the last element of the diffik's discrete state.
+DIFFIK_STATUS = (
+    DifferentialInverseKinematicsStatus.kSolutionFound,
+    DifferentialInverseKinematicsStatus.kNoSolutionFound,
+    DifferentialInverseKinematicsStatus.kStuck,
+)
+
+
+def _declare_scratch_plant_context(system: LeafSystem, plant: MultibodyPlant) -> CacheEntry:
+    """A cache entry holding one plant Context per context of ``system`` (scratch memory for
+    kinematics: written before every use, so it carries no state between calls)."""
+    return system.DeclareCacheEntry(
+        description="scratch plant context",
+        value_producer=ValueProducer(
+            allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
+            calc=lambda context, value: None,
+        ),
+        prerequisites_of_calc={system.nothing_ticket()},
+    )
+
+
+def _scratch(entry: CacheEntry, context):
+    return entry.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+
+
+class CameraTwistToJointCommand(LeafSystem):
+    """Resolved-rate differential IK: camera body twist -> desired joint state (discrete).
+
+    Every ``period`` seconds (at ``t_k = k period``) it samples ``V_WC_C`` and
+
+    1. re-expresses it in the world at the commanded joint positions ``q_k``,
+       ``V_WC_W = [R_WC w; R_WC v]`` (:func:`~diagrams.arm_model.twist_body_to_world`; this
+       overload of ``DoDifferentialInverseKinematics`` wants the world-frame spatial velocity);
+    2. solves Drake's ``DoDifferentialInverseKinematics`` QP for the joint velocities:
+       ``J_WC v = alpha V_WC_W`` with ``0 <= alpha <= 1`` (the direction is kept, the speed
+       scaled down when a limit binds), ``q_min <= q_k + v period <= q_max`` and
+       ``v_lower <= v <= v_upper`` from :func:`diagrams.arm_model.joint_velocity_bounds` (speed
+       limits, and braking room before the position limits);
+       and ``|v - v_prev| <= a_max period`` (the acceleration limits are constraints of the
+       solve, so the direction of the twist is kept when they bind);
+    3. only if that QP has no solution (a change of direction too abrupt for the acceleration
+       limits: ``v = 0`` is then outside the reachable box), it solves without the acceleration
+       limits and limits the change to ``a_max period``
+       (:func:`~diagrams.arm_model.limit_acceleration`, a linear blend between the old and new
+       twist, which bends the direction for a few steps).
+
+    The discrete state is ``[q_k, v_k, t_k, s_k]`` (14), ``s_k`` the code of the last solver
+    status (:data:`DIFFIK_STATUS`; a change is logged). The reference is the exact integral of the
+    held command, the ramp ``q_d(t) = q_k + v_k (t - t_k)``, ``v_d = v_k``, so the PD sees a
+    continuous reference; ``desired_state = [q_d; v_d]`` depends on the state and time only. A
+    zero twist skips the QP (``v = 0`` up to the deceleration from a previous motion).
+
+    .. pydrake_system::
+
+        name: CameraTwistToJointCommand
+        input_ports:
+        - V_WC_C
+        output_ports:
+        - desired_state
+
+    Parameters
+    ----------
+    plant : finalized MultibodyPlant of the arm (the controller's model); only the arm's 6
+        joints may be in it (``num_positions == 6``).
+    camera_frame : the camera frame C of ``plant``.
+    q_initial : (6,) initial joint positions [rad].
+    period : float, update period [s].
+    velocity_limits : (6,) symmetric joint speed limits [rad/s].
+    acceleration_limits : (6,) symmetric joint acceleration limits [rad/s^2].
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        camera_frame: Frame,
+        q_initial: np.ndarray,
+        period: float,
+        velocity_limits: np.ndarray,
+        acceleration_limits: np.ndarray,
+    ):
+        super().__init__()
+        n = plant.num_positions()
+        if n != ARM_NUM_JOINTS or plant.num_velocities() != n:
+            raise ValueError(f"expected a {ARM_NUM_JOINTS}-joint arm plant, got {n} positions")
+        self._plant = plant
+        self._frame = camera_frame
+        self._scratch = _declare_scratch_plant_context(self, plant)
+        self._period = float(period)
+        self._n = n
+        self._q_lower = plant.GetPositionLowerLimits()
+        self._q_upper = plant.GetPositionUpperLimits()
+        self._v_max = np.asarray(velocity_limits, dtype=float).reshape(n)
+        self._a_max = np.asarray(acceleration_limits, dtype=float).reshape(n)
+        for a in (self._q_lower, self._q_upper, self._v_max, self._a_max):
+            a.setflags(write=False)  # parameters, never changed after construction
+
+        self.DeclareVectorInputPort("V_WC_C", 6)
+        x0 = np.concatenate([np.asarray(q_initial, dtype=float), np.zeros(n), [0.0, 0.0]])
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "desired_state",
+            2 * n,
+            self._calc_desired_state,
+            prerequisites_of_calc={self.time_ticket(), self.discrete_state_ticket(self._state)},
+        )
+
+    def _parameters(self, v_lower, v_upper, accelerations: bool):
+        p = DifferentialInverseKinematicsParameters(self._n, self._n)
+        p.set_time_step(self._period)
+        p.set_joint_position_limits((self._q_lower, self._q_upper))
+        p.set_joint_velocity_limits((v_lower, v_upper))
+        if accelerations:
+            p.set_joint_acceleration_limits((-self._a_max, self._a_max))
+        return p
+
+    def _update(self, context, discrete_state) -> None:
+        n = self._n
+        x = context.get_discrete_state(self._state).get_value()
+        q_prev, v_prev, t_prev, code = x[:n], x[n : 2 * n], x[2 * n], int(x[2 * n + 1])
+        t = context.get_time()
+        q = np.clip(q_prev + v_prev * (t - t_prev), self._q_lower, self._q_upper)
+        V_WC_C = self.get_input_port(0).Eval(context)
+        lower, upper = joint_velocity_bounds(
+            q, self._q_lower, self._q_upper, self._v_max, self._a_max, self._period
+        )
+        if np.any(V_WC_C):
+            v, status = self._solve(context, q, v_prev, V_WC_C, lower, upper)
+            code = self._log_status(code, status, q)
+        else:  # decelerate uniformly to rest
+            v = np.clip(limit_acceleration(v_prev, np.zeros(n), self._a_max, self._period),
+                        lower, upper)
+        discrete_state.get_mutable_vector(self._state).set_value(
+            np.concatenate([q, v, [t, code]])
+        )
+
+    def _solve(self, context, q, v_prev, V_WC_C, v_lower, v_upper):
+        """Joint velocities (n,) and the status of the acceleration-limited solve."""
+        plant, ctx = self._plant, _scratch(self._scratch, context)
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v_prev)
+        R_WC = plant.CalcRelativeTransform(ctx, plant.world_frame(), self._frame).rotation()
+        V_WC_W = twist_body_to_world(R_WC.matrix(), V_WC_C)
+        params = self._parameters(v_lower, v_upper, accelerations=True)
+        result = DoDifferentialInverseKinematics(plant, ctx, V_WC_W, self._frame, params)
+        if result.joint_velocities is not None:
+            return np.asarray(result.joint_velocities).reshape(self._n), result.status
+        # Too abrupt a change for the acceleration limits: blend towards the unlimited solve.
+        params = self._parameters(v_lower, v_upper, accelerations=False)
+        free = DoDifferentialInverseKinematics(plant, ctx, V_WC_W, self._frame, params)
+        v = np.zeros(self._n)
+        if free.joint_velocities is not None:
+            v = np.asarray(free.joint_velocities).reshape(self._n)
+        v = limit_acceleration(v_prev, v, self._a_max, self._period)
+        return np.clip(v, v_lower, v_upper), result.status
+
+    @staticmethod
+    def _log_status(code: int, status, q) -> int:
+        """Log a change of solver status (e.g. stuck at a limit); returns the new code."""
+        new = DIFFIK_STATUS.index(status)
+        if new != code:
+            level = logging.INFO if new == 0 else logging.WARNING
+            _log.log(level, "differential IK status: %s at q=%s", status, q)
+        return new
+
+    def _calc_desired_state(self, context, output: BasicVector) -> None:
+        n = self._n
+        x = context.get_discrete_state(self._state).get_value()
+        q, v, t_k = x[:n], x[n : 2 * n], x[2 * n]
+        output.SetFromVector(np.concatenate([q + v * (context.get_time() - t_k), v]))
+
+
+class CameraPoseFromState(LeafSystem):
+    """Camera pose from the arm state (forward kinematics of the camera frame C).
+
+    .. pydrake_system::
+
+        name: CameraPoseFromState
+        input_ports:
+        - state
+        output_ports:
+        - X_WC
+        - X_WC_vector
+
+    ``state`` is the arm state ``[q; v]`` (12); ``X_WC`` a ``RigidTransform``;
+    ``X_WC_vector`` = ``[qw, qx, qy, qz, x, y, z]`` with ``qw >= 0``.
+
+    Parameters
+    ----------
+    plant : finalized MultibodyPlant of the arm (the simulated one: the true camera pose).
+    camera_frame : the camera frame C of ``plant``.
+    """
+
+    def __init__(self, plant: MultibodyPlant, camera_frame: Frame):
+        super().__init__()
+        self._plant = plant
+        self._frame = camera_frame
+        self._scratch = _declare_scratch_plant_context(self, plant)
+        nx = plant.num_multibody_states()
+        self.DeclareVectorInputPort("state", nx)
+        self.DeclareAbstractOutputPort(
+            "X_WC", lambda: AbstractValue.Make(RigidTransform()), self._calc_X_WC
+        )
+        self.DeclareVectorOutputPort("X_WC_vector", 7, self._calc_X_WC_vector)
+
+    def _pose(self, context) -> RigidTransform:
+        q = self.get_input_port(0).Eval(context)[: self._plant.num_positions()]
+        ctx = _scratch(self._scratch, context)
+        self._plant.SetPositions(ctx, q)
+        return self._plant.CalcRelativeTransform(ctx, self._plant.world_frame(), self._frame)
+
+    def _calc_X_WC(self, context, output: AbstractValue) -> None:
+        output.set_value(self._pose(context))
+
+    def _calc_X_WC_vector(self, context, output: BasicVector) -> None:
+        X = self._pose(context)
+        output.SetFromVector(
+            np.concatenate([quaternion_from_rotation(X.rotation().matrix()), X.translation()])
+        )
