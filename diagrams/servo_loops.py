@@ -77,13 +77,9 @@ class ServoLoop:
 
 
 def plan_limits_for(config: ControllerConfig, duration_s: float | None = None) -> PlanLimits:
-    """The plan timing that matches a controller's velocity bounds and distance guess."""
-    return PlanLimits(
-        max_linear_speed_mps=config.max_linear_speed_mps,
-        max_angular_speed_radps=config.max_angular_speed_radps,
-        distance_guess_m=config.distance_guess_m,
-        duration_s=duration_s,
-    )
+    """The plan timing that matches a controller's velocity bounds and distance guess
+    (:meth:`ControllerConfig.plan_limits`)."""
+    return config.plan_limits(duration_s)
 
 
 def plan_scenario(

@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .bounds import DEFAULT_VELOCITY_BOUNDS, VelocityBounds
 from .paths import (
     PATH_FAMILIES,
     PathSpec,
@@ -52,15 +53,17 @@ class PlanLimits:
 
     Attributes
     ----------
-    max_linear_speed_mps, max_angular_speed_radps : the robot's bounds on ``|v|``, ``|omega|``.
+    max_linear_speed_mps, max_angular_speed_radps : the robot's bounds on ``|v|``, ``|omega|``;
+        defaults :data:`~vsdrake.math.bounds.DEFAULT_VELOCITY_BOUNDS`, the controller's
+        (build them from a controller with ``ControllerConfig.plan_limits()``).
     speed_fraction : share of the bounds the reference may use (the rest is feedback headroom).
     distance_guess_m : the guess ``d^_i`` of the distance to the target plane, used to turn the
         scaled path into a linear speed (the true ``d_i`` is not observable from images).
     min_duration_s : lower bound of the duration; ``duration_s`` fixes it (bounds then ignored).
     """
 
-    max_linear_speed_mps: float = 0.5
-    max_angular_speed_radps: float = 0.75
+    max_linear_speed_mps: float = DEFAULT_VELOCITY_BOUNDS.linear_mps
+    max_angular_speed_radps: float = DEFAULT_VELOCITY_BOUNDS.angular_radps
     speed_fraction: float = 0.8
     distance_guess_m: float = 1.0
     min_duration_s: float = 2.0
@@ -76,6 +79,10 @@ class PlanLimits:
             )
         if self.duration_s is not None and not self.duration_s >= 0.0:
             raise ValueError(f"PlanLimits.duration_s must be >= 0, got {self.duration_s}")
+
+    @property
+    def velocity_bounds(self) -> VelocityBounds:
+        return VelocityBounds(self.max_linear_speed_mps, self.max_angular_speed_radps)
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import depth as dep
+from .bounds import DEFAULT_VELOCITY_BOUNDS, VelocityBounds
 from .control import bounded_twist, damped_pinv
 from .homography import (
     depth_ratios,
@@ -49,7 +50,9 @@ class ControllerConfig:
     period_s : camera/control period ``T`` [s] (25 Hz by default).
     gain : feedback gain ``k`` [1/s].
     feedforward : use the planned image rates ``x_d_dot``.
-    max_linear_speed_mps, max_angular_speed_radps : the robot's velocity bounds.
+    max_linear_speed_mps, max_angular_speed_radps : the robot's velocity bounds (defaults
+        :data:`~vsdrake.math.bounds.DEFAULT_VELOCITY_BOUNDS`); time the plan for them with
+        :meth:`plan_limits`.
     depth_mode : one of :data:`DEPTH_MODES`; ``true`` is an oracle for comparison only.
     distance_guess_m : prior ``d^_i`` of the distance from the initial camera to the plane.
     observer : gains of the depth observers.
@@ -62,8 +65,8 @@ class ControllerConfig:
     period_s: float = 0.04
     gain: float = 2.0
     feedforward: bool = True
-    max_linear_speed_mps: float = 1.0
-    max_angular_speed_radps: float = 1.0
+    max_linear_speed_mps: float = DEFAULT_VELOCITY_BOUNDS.linear_mps
+    max_angular_speed_radps: float = DEFAULT_VELOCITY_BOUNDS.angular_radps
     depth_mode: str = "plane"
     distance_guess_m: float = 1.0
     observer: dep.ObserverGains = field(default_factory=dep.ObserverGains)
@@ -88,6 +91,23 @@ class ControllerConfig:
             raise ValueError(f"depth_mode must be one of {DEPTH_MODES}, got {self.depth_mode!r}")
         if self.damping < 0.0 or self.rcond < 0.0:
             raise ValueError("ControllerConfig.damping and rcond must be >= 0")
+
+    @property
+    def velocity_bounds(self) -> VelocityBounds:
+        return VelocityBounds(self.max_linear_speed_mps, self.max_angular_speed_radps)
+
+    def plan_limits(self, duration_s: float | None = None):
+        """The :class:`~vsdrake.math.planning.PlanLimits` that time a plan for this
+        controller: its velocity bounds and distance guess (``duration_s`` fixes the
+        duration)."""
+        from .planning import PlanLimits
+
+        return PlanLimits(
+            max_linear_speed_mps=self.max_linear_speed_mps,
+            max_angular_speed_radps=self.max_angular_speed_radps,
+            distance_guess_m=self.distance_guess_m,
+            duration_s=duration_s,
+        )
 
 
 @dataclass(frozen=True)
