@@ -179,8 +179,9 @@ class CameraTwistToJointCommand(LeafSystem):
         V_WC_W = twist_body_to_world(R_WC.matrix(), V_WC_C)
         params = self._parameters(v_lower, v_upper, accelerations=True)
         result = DoDifferentialInverseKinematics(plant, ctx, V_WC_W, self._frame, params)
-        if result.joint_velocities is not None:
-            return np.asarray(result.joint_velocities).reshape(self._n), result.status
+        if result.joint_velocities is not None:  # clip: the QP meets the bounds to ~1e-12 only
+            v = np.asarray(result.joint_velocities).reshape(self._n)
+            return np.clip(v, v_lower, v_upper), result.status
         # Too abrupt a change for the acceleration limits: blend towards the unlimited solve.
         params = self._parameters(v_lower, v_upper, accelerations=False)
         free = DoDifferentialInverseKinematics(plant, ctx, V_WC_W, self._frame, params)
