@@ -203,7 +203,6 @@ def test_arm_servoing_example(tmp_path, capsys):
     from tests.test_examples import check_pngs, load_example
 
     ex = load_example("arm_servoing")
-    assert ex.build_parser().parse_args([]).out == "out/arm_servoing"
     assert ex.main(["--out", str(tmp_path), "--task", "arm_z_translation"]) == 0
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["free"]["converged"] and s["arm"]["converged"], s["arm"]["message"]

@@ -1,5 +1,7 @@
 """System-level tests: the whole Drake closed loop simulated with Drake's Simulator."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ from vsdrake.sim.baseline import numpy_loop_for
 from vsdrake.sim.metrics import compute_metrics, plane_distance
 from vsdrake.sim.record import load_record, save_record
 from vsdrake.sim.simulate import RunOptions, simulate
+from vsdrake.tasks import CameraModel, started_outside_image
 from vsdrake.tasks.builtin import builtin_suite
 from vsdrake.tasks.scenario import scenario_from_task
 
@@ -123,16 +126,17 @@ def test_drake_loop_equals_the_numpy_baseline():
 
 
 def test_target_lost_is_a_status_and_logs_are_kept(tmp_path):
-    """A too-fast plan with tiny bounds pushes the points out of a small image."""
-    sc = scenario_from_task(ROLL, ROLL.task("roll_180"))
+    """Rolling the square by 180 deg swings its corners (2.8 mm from the centre) through the
+    edges of a +-2.25 mm image that holds them at the start (+-2 mm): the target is lost."""
+    small = CameraModel(ROLL.camera.K, 0.45 * ROLL.camera.image_bounds)
+    suite = dataclasses.replace(ROLL, camera=small)
+    assert not started_outside_image(suite, suite.task("roll_180"))
+    sc = scenario_from_task(suite, suite.task("roll_180"))
     loop = build_planned_ibvs(sc, ControllerConfig(gain=50.0, feedforward=False))
-    # shrink the image so that the first motion already leaves it
-    cam = loop.systems["camera"]
-    cam._bounds = cam._bounds * 0.3
     record = simulate(loop, RunOptions())
     m = compute_metrics(record)
     assert m["status"] == "target_lost" and "left the image" in m["message"]
-    assert len(record.t) >= 1
+    assert 0.5 < record.t[-1] < 5.0 and not m["started_outside_image"]
     path = save_record(record, tmp_path / "lost.npz")
     again = load_record(path)
     np.testing.assert_array_equal(again.features, record.features)

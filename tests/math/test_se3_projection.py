@@ -1,6 +1,5 @@
 """SO(3)/SE(3) helpers, projection and the interaction matrix."""
 
-import importlib
 import subprocess
 import sys
 
@@ -42,7 +41,6 @@ def test_math_imports_without_pydrake():
         "assert 'pydrake' not in sys.modules, sorted(m for m in sys.modules if 'drake' in m)"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
-    assert importlib.import_module("vsdrake.math")
 
 
 @pytest.mark.parametrize(

@@ -12,7 +12,7 @@ from tests.geometry import PAPER_K, random_task
 from vsdrake.math.plan_images import plan_from_images
 from vsdrake.math.projection import points_in_camera, project
 from vsdrake.math.se3 import exp_twist, pose_matrix_from_vector
-from vsdrake.math.servo import ControllerConfig, ServoModel
+from vsdrake.math.servo import ControllerConfig, ServoModel, initial_state, servo_step
 from vsdrake.systems.camera import CameraProjection
 from vsdrake.systems.controller import AdaptiveIBVSController
 from vsdrake.systems.kinematics import CameraKinematics
@@ -159,7 +159,13 @@ def test_controller_update_holds_the_command_in_state():
     cfg = ctrl.config
     assert np.linalg.norm(V[:3]) <= cfg.max_angular_speed_radps + 1e-12
     assert np.linalg.norm(V[3:]) <= cfg.max_linear_speed_mps + 1e-12
-    assert np.linalg.norm(V) > 0.0
+    # the command is the numpy controller's first step (the LeafSystem is a thin wrapper)
+    plan, dec, _, _ = _plan(5)
+    model = ServoModel.from_views(PAPER_K, p_i, dec.solution.n, dec.H)
+    expected = servo_step(model, cfg, initial_state(model, cfg), p_i.ravel(), p_f.ravel(),
+                          np.zeros(8)).V_WC_C
+    assert np.linalg.norm(expected) > 1e-3  # a real motion, not a zero command
+    np.testing.assert_allclose(V, expected, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(ctrl.GetOutputPort("feature_error").Eval(ctx), (p_f - p_i).ravel())
 
 
