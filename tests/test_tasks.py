@@ -386,7 +386,7 @@ def test_paper_suite_matches_section_vi():
         t = s.task(name)
         np.testing.assert_allclose(t.X_OC_initial, se3.pose_from_zyz_deg(*ini), atol=1e-15)
         np.testing.assert_allclose(t.X_OC_desired, se3.pose_from_zyz_deg(*des), atol=1e-15)
-    # Sim 1: all four points in front, inside the 10 mm sensor; the distances of math.md 6.6
+    # Sim 1: all four points in front, inside the 10 mm sensor; the distances of docs/method.md §13
     # (initial camera 1 m from the target plane, final 3 m).
     sim1 = s.task("paper_sim1")
     p_C = projection.points_in_camera(sim1.X_OC_initial, s.points_O)

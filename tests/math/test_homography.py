@@ -1,4 +1,4 @@
-"""Tests of vsdrake.math.homography (math.md §1–§3) on seeded random planar scenes."""
+"""Tests of vsdrake.math.homography (docs/method.md §2–§5) on seeded random planar scenes."""
 
 from __future__ import annotations
 
@@ -105,7 +105,7 @@ def test_euclidean_homography_equals_model(K):
         H = hg.euclidean_homography(K, s["pi"], s["pf"])
         np.testing.assert_allclose(H, s["R"] + np.outer(s["T"], s["n"]), rtol=1e-9, atol=1e-9)
         d_f = float((s["R"] @ s["n"]) @ pj.points_in_camera(s["Xf"], s["P"])[0])
-        np.testing.assert_allclose(np.linalg.det(H), d_f / s["d"], rtol=1e-9)  # math.md §1
+        np.testing.assert_allclose(np.linalg.det(H), d_f / s["d"], rtol=1e-9)  # docs/method.md §2
 
 
 def test_estimate_homography_maps_points_and_least_squares():
@@ -149,7 +149,7 @@ def test_decomposition_contains_truth_and_filter_keeps_it(K):
         kept = dc.filter_positive_depth(sols, rays(K, s["pi"]), rays(K, s["pf"]))
         assert any(matches(x, s["R"], s["T"], s["n"]) for x in kept)
         counts[len(kept)] += 1
-    assert counts[1] + counts[2] == N_CASES and counts[2] > 0  # "4 -> 2" (math.md §2)
+    assert counts[1] + counts[2] == N_CASES and counts[2] > 0  # "4 -> 2" (docs/method.md §3)
 
 
 def test_decomposition_rotations_are_proper():

@@ -1,4 +1,4 @@
-"""Property tests of the planner (paper Sections III-IV, math.md §6)."""
+"""Property tests of the planner (paper Sections III-IV, docs/method.md §6)."""
 
 import numpy as np
 import pytest
@@ -164,7 +164,7 @@ def test_degenerate_motions():
 
 
 def test_paper_simulation_numbers():
-    """math.md §6.6: max |x_d| of the standard / mirrored / mod-2 helices for Simulation 1,
+    """docs/method.md §13: max |x_d| of the standard / mirrored / mod-2 helices for Simulation 1,
     and modification 2 crossing the target plane in Simulation 2."""
     P = np.array([[0.2, 0.2, 0], [-0.2, 0.2, 0], [-0.2, -0.2, 0], [0.2, -0.2, 0]])
     bounds = np.array([[-0.005, 0.005], [-0.005, 0.005]])

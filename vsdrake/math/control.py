@@ -1,9 +1,10 @@
 """IBVS control law with feedforward, velocity bounds and reference time scaling (numpy only).
 
 The paper's law (39) is ``w = k J^+ (x_d - x)``; with feedforward of the planned image rates
-(math.md §5) it becomes ``V = J^+ (beta x_d_dot + k e)``. Velocity bounds are enforced by first
-slowing the reference (``beta < 1``: the planner advances its time law at rate ``beta``) and
-only then scaling the feedback, so the tracking error does not grow when the robot saturates.
+(docs/method.md §9) it becomes ``V = J^+ (beta x_d_dot + k e)``. Velocity bounds are enforced
+by first slowing the reference (``beta < 1``: the planner advances its time law at rate
+``beta``) and only then scaling the feedback, so the tracking error does not grow when the robot
+saturates.
 Twists are ``V = [omega; v]`` in the camera frame.
 """
 

@@ -1,8 +1,8 @@
 """Decomposition of a Euclidean homography and selection of the true solution (numpy only).
 
-Implements math.md §2 (paper Section II): :func:`decompose_homography` (Ma et al. §5.3.3) ->
-:func:`filter_positive_depth` -> :func:`decompose_with_auxiliary` (an auxiliary view picks the
-true solution). A pure rotation leaves the normal unobservable: its solution has
+Implements docs/method.md §3-§4 (paper Section II): :func:`decompose_homography` (Ma et al.
+§5.3.3) -> :func:`filter_positive_depth` -> :func:`decompose_with_auxiliary` (an auxiliary
+view picks the true solution). A pure rotation leaves the normal unobservable: its solution has
 ``n =`` :data:`NORMAL_UNKNOWN` (zeros, never a unit normal;
 :attr:`HomographySolution.has_normal` is False). Conventions as in
 :mod:`vsdrake.math.homography`.
@@ -199,7 +199,7 @@ def decompose_homography(H: np.ndarray, tol: float = 1e-6) -> list[HomographySol
 
 
 def _admissible(Rs, Ts, Ns, m_src: np.ndarray, m_dst: np.ndarray) -> np.ndarray:
-    """(k,) mask of the positive-depth tests of math.md §2."""
+    """(k,) mask of the positive-depth tests of docs/method.md §3."""
     nf = np.einsum("kij,kj->ki", Rs, Ns)  # n_f = R N, and N^T R^T T = n_f^T T
     ok = (m_src @ Ns.T).min(axis=0) > 0.0
     ok &= (m_dst @ nf.T).min(axis=0) > 0.0
@@ -209,7 +209,7 @@ def _admissible(Rs, Ts, Ns, m_src: np.ndarray, m_dst: np.ndarray) -> np.ndarray:
 def filter_positive_depth(
     solutions: list[HomographySolution], m_src: np.ndarray, m_dst: np.ndarray
 ) -> list[HomographySolution]:
-    """Keep the physically admissible solutions (math.md §2, "4 -> 2"), in order.
+    """Keep the physically admissible solutions (docs/method.md §3, "4 -> 2"), in order.
 
     Kept if ``N^T m_src,j > 0`` and ``(R N)^T m_dst,j > 0`` for all j (positive depths in both
     views) and ``1 + N^T R^T T > 0`` (both cameras on the same side of the plane); not Ma's

@@ -1,4 +1,4 @@
-"""On-line depth estimation for the interaction matrix (math.md §3-§4; numpy only).
+"""On-line depth estimation for the interaction matrix (docs/method.md §5, §10; numpy only).
 
 All laws work in normalised image coordinates ``x_n = K^{-1} p~`` with the body twist
 ``V = [omega; v]`` applied over the last frame. A point obeys ``dx_n/dt = rho a + b`` with
@@ -35,7 +35,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ObserverGains:
-    """Gains of the depth observers (defaults of math.md §4.6).
+    """Gains of the depth observers (defaults of docs/method.md §10).
 
     Attributes
     ----------
@@ -131,7 +131,7 @@ def point_predict(rho_hat, s_hat, innovation, x_n, V, dt, gains: ObserverGains):
     """Propagate ``(rho^, s^)`` over the next frame under the twist ``V``.
 
     Uses ``d rho/dt = rho^2 v_z + rho (y omega_x - x omega_y)``; propagated as ``Z`` (linear in
-    ``Z``) for robustness at close range (math.md §4.3).
+    ``Z``) for robustness at close range (docs/method.md §10).
 
     Returns
     -------

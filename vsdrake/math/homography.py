@@ -1,6 +1,6 @@
 """Planar homography: estimation, Euclidean normalisation, scaled reconstruction (numpy only).
 
-Implements math.md §1 and §3 (paper Section II); the decomposition and the selection of the
+Implements docs/method.md §2 and §5 (paper Section II); the decomposition and the selection of the
 true solution are in :mod:`vsdrake.math.decomposition`. Conventions (:mod:`vsdrake.conventions`):
 ``X_f = R_fi X_i + t_fi``, plane ``{X_i : n_i^T X_i = d_i}`` with ``|n_i| = 1``, ``d_i > 0``
 (``n_i`` points from the camera into the object), so ``H = R_fi + (t_fi / d_i) n_i^T`` and
@@ -163,7 +163,7 @@ def _normalise(Hr: np.ndarray, m: np.ndarray, names: tuple[str, ...]):
 
 
 def euclidean_homography(K: np.ndarray, p_src: np.ndarray, p_dst: np.ndarray) -> np.ndarray:
-    """Euclidean homography ``H ∝ K^{-1} G K`` (3, 3), normalised as in math.md §1.
+    """Euclidean homography ``H ∝ K^{-1} G K`` (3, 3), normalised as in docs/method.md §2.
 
     Estimated from the rays ``m = K^{-1} p~``, scaled to ``sigma_2(H) = 1`` and signed so that
     ``m_dst,j^T H m_src,j > 0`` for all j: for views i -> f it equals ``R_fi + t_fi n_i^T/d_i``.
@@ -211,7 +211,7 @@ def _inverse_scaled_depths(n_i: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 
 def scaled_depths(n_i: np.ndarray, m_i: np.ndarray) -> np.ndarray:
-    """(N,) scaled depths ``Z_j^i / d_i = 1 / (n_i^T m_j)`` in the initial view (math.md §3).
+    """(N,) scaled depths ``Z_j^i / d_i = 1 / (n_i^T m_j)`` in the initial view (docs/method.md §5).
 
     ``n_i``: (3,) unit normal in ``F_i`` (into the object). ``m_i``: (N, 3) rays ``K^{-1} p~``
     (rescaled to third component 1, which must be positive) or (N, 2) normalised points.
@@ -255,7 +255,7 @@ def depth_ratios(H: np.ndarray, m_i: np.ndarray, n_i: np.ndarray) -> np.ndarray:
 def four_point_basis(m: np.ndarray) -> np.ndarray:
     """Projective basis ``B = [m1 m2 m3] diag(l)`` with ``B 1 = m4`` of 4 rays (4, 3).
 
-    Then ``H = B_dst B_src^{-1}`` is the exact homography of 4 correspondences (math.md §1:
+    Then ``H = B_dst B_src^{-1}`` is the exact homography of 4 correspondences (docs/method.md §2:
     the DLT interpolates 4 points). Raises ``ValueError`` when three rays are (nearly) coplanar
     through the centre, i.e. three image points collinear.
     """

@@ -4,7 +4,7 @@ All paths are expressed in the initial camera frame ``F_i`` and scaled by the un
 ``d_i`` to the target plane: ``R_d(s)`` is the orientation of the reference camera frame and
 ``p(s) = t_d(s)/d_i`` its origin, for the path parameter ``s`` in ``[0, 1]``. Every family keeps
 the geodesic-style rotation ``R_d(s) = Rot(u, s theta)`` (paper eq. 12) and differs in the
-translation (math.md §6.3-6.5):
+translation (docs/method.md §6):
 
 ``screw``      the paper's helix, i.e. the screw motion (Chasles) from ``I`` to ``(R_if, tau)``,
                in the closed form ``p(s) = (I - Rot(u, s theta)) q + s tau_par``;

@@ -89,8 +89,8 @@ def axis_angle_from_rotation(R: np.ndarray) -> tuple[np.ndarray, float]:
     """Robust axis-angle of a rotation matrix, ``theta`` in ``[0, pi]``.
 
     Uses ``theta = atan2(|vee(R - R^T)|/2, (tr R - 1)/2)`` and, near ``pi``, the symmetric part
-    ``(R + R^T - 2 cos(theta) I) / (2 (1 - cos(theta))) = u u^T`` (math.md §6.1; this fixes the
-    sign error of the paper's eq. 14 and the precision loss of eq. 13).
+    ``(R + R^T - 2 cos(theta) I) / (2 (1 - cos(theta))) = u u^T`` (docs/method.md §12; this
+    fixes the sign error of the paper's eq. 14 and the precision loss of eq. 13).
 
     Parameters
     ----------

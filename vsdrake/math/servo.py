@@ -138,7 +138,8 @@ class ServoModel:
 
     def depth_ratios(self, p: np.ndarray) -> np.ndarray:
         """``Z_j / d_i`` (N,) of the points in a current image ``p`` (N, 2), from the
-        homography initial -> current (math.md §3); raises ``ValueError`` on a degenerate view."""
+        homography initial -> current (docs/method.md §5); raises ``ValueError`` on a degenerate
+        view."""
         if self._basis_inv is None:
             return depth_ratios(euclidean_homography(self.K, self.p_initial, p),
                                 self.m_initial, self.n_i)

@@ -90,7 +90,7 @@ def task_geometry(X_OC_initial: np.ndarray, X_OC_desired: np.ndarray, points_O: 
 
 
 def compute_metrics(record: SimulationRecord) -> dict:
-    """The result entry of one run (keys of interfaces.md ``vsdrake run``).
+    """The result entry of one run (keys of the README's Results section, ``vsdrake run``).
 
     ``status`` is taken from ``record.info["status"]`` when the run stopped early
     (``target_lost``/``error``), otherwise ``converged`` if the final camera is within

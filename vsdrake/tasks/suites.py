@@ -71,7 +71,8 @@ _PAPER = "Allotta & Fioravanti, '3D motion planning for IBVS tasks', Section VI"
 def paper_suite() -> TaskSuite:
     """The paper's Simulations 1 and 2 (Section VI): f = 0.01 m, 0.01 m sensor, 0.4 m square.
 
-    Poses are the camera in the object frame, ``R = Rz(phi) Ry(theta) Rz(psi)`` (math.md §6.6).
+    Poses are the camera in the object frame, ``R = Rz(phi) Ry(theta) Rz(psi)``
+    (docs/method.md §13).
     Simulation 2's initial view reaches 20.3 mm, outside the stated 5 mm half-sensor, so
     ``paper_sim2`` overrides the image bounds to +-25 mm (see its ``note``).
     """
