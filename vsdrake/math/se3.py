@@ -182,7 +182,7 @@ _EXACT = 1e-12  # below this a rotation is kept bit for bit (so load(dump(x)) ==
 def validate_pose(X: np.ndarray, name: str = "pose", tol: float = ROTATION_TOLERANCE) -> np.ndarray:
     """Return ``X`` as a float (4, 4) rigid transform, or raise ``ValueError`` if it is not one.
 
-    Checks the shape, finiteness and the last row ``[0, 0, 0, 1]`` (within 1e-9). The 3x3
+    Checks the shape, finiteness and the last row ``[0, 0, 0, 1]`` (within 1e-6). The 3x3
     block ``R`` must be a rotation up to rounding: ``det R > 0`` and
     ``e = ||R^T R - I||_F <= tol`` (default :data:`ROTATION_TOLERANCE`); if ``e > 1e-12`` it
     is replaced by the nearest rotation (Frobenius norm, ``U V^T`` from the SVD ``R = U S V^T``),
@@ -194,7 +194,7 @@ def validate_pose(X: np.ndarray, name: str = "pose", tol: float = ROTATION_TOLER
         raise ValueError(f"{name}: expected a 4x4 matrix, got shape {X.shape}")
     if not np.all(np.isfinite(X)):
         raise ValueError(f"{name}: contains NaN or inf")
-    if not np.allclose(X[3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=1e-9):
+    if not np.allclose(X[3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=1e-6):
         raise ValueError(f"{name}: last row must be [0, 0, 0, 1], got {X[3].tolist()}")
     X[3] = [0.0, 0.0, 0.0, 1.0]
     R = X[:3, :3]
