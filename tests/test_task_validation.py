@@ -46,9 +46,10 @@ def test_names_differing_only_in_case_are_refused():
     """They would write the same files on a case-insensitive file system (macOS, Windows)."""
     s = builtin_suite("roll")
     t = s.tasks[0]
-    with pytest.raises(TaskFileError, match="differs only in case"):
-        TaskSuite(s.camera, s.points_O, (t, Task(t.name.upper(), t.X_OC_initial,
-                                                 t.X_OC_desired)))
+    other = Task(t.name.upper(), t.X_OC_initial, t.X_OC_desired)
+    for pair in [(t, other), (other, t)]:
+        with pytest.raises(TaskFileError, match="differs only in case from task 0"):
+            TaskSuite(s.camera, s.points_O, pair)
 
 
 def test_file_in_stays_inside_the_directory(tmp_path):

@@ -363,6 +363,7 @@ class TaskSuite(_Equal):
         if not tasks:
             raise TaskFileError("tasks: need at least one task")
         seen: dict[str, int] = {}
+        folded: dict[str, int] = {}  # by case-folded name
         resolved = []
         for i, task in enumerate(tasks):
             if not isinstance(task, Task):
@@ -371,14 +372,14 @@ class TaskSuite(_Equal):
                 raise TaskFileError(
                     f"task {task.name!r}: name: duplicate (tasks {seen[task.name]} and {i})"
                 )
-            j = seen.get(task.name.casefold())
+            j = folded.get(task.name.casefold())
             if j is not None:
                 raise TaskFileError(
                     f"task {task.name!r}: name: differs only in case from task {j} "
                     f"({tasks[j].name!r}); both would write the same files on a "
                     "case-insensitive file system"
                 )
-            seen[task.name] = seen[task.name.casefold()] = i
+            seen[task.name] = folded[task.name.casefold()] = i
             if task.auxiliary_offset_C is None:
                 task = dataclasses.replace(
                     task, auxiliary_offset_C=default_auxiliary_offset_C(task.X_OC_initial, P)
