@@ -27,6 +27,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
+from vsdrake.filenames import file_in
 from vsdrake.jsonio import write_json
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.plots.plots2d import (
@@ -73,7 +74,7 @@ def run_both(args) -> dict:
         planned, _ = simulate_with_replay(
             lambda factory: build_planned_ibvs(scenario, config, camera_plant_factory=factory),
             options,
-            Path(args.out) / f"{NAME}_planned.html",
+            file_in(args.out, NAME, "_planned.html"),
         )
     else:
         planned = simulate(build_planned_ibvs(scenario, config), options)
@@ -90,7 +91,7 @@ def save_figures(records: dict, out: Path) -> list[Path]:
     for ax, m in zip(fig.subplots(1, 2), METHODS, strict=True):
         plot_image_trajectories(ax, records[m], title=f"{m} IBVS")
     fig.suptitle("roll 180 deg about the optical axis: image trajectories")
-    paths.append(out / f"{NAME}_image_paths.png")
+    paths.append(file_in(out, NAME, "_image_paths.png"))
     fig.savefig(paths[-1], dpi=DPI)
 
     fig = Figure(figsize=(11, 4.2), layout="constrained")
@@ -101,7 +102,7 @@ def save_figures(records: dict, out: Path) -> list[Path]:
     a.set_title("distance from the camera to the target centre")
     b.set_title("rotation error")
     fig.suptitle("roll 180 deg: classical IBVS backs away without rotating")
-    paths.append(out / f"{NAME}_distance.png")
+    paths.append(file_in(out, NAME, "_distance.png"))
     fig.savefig(paths[-1], dpi=DPI)
 
     fig = Figure(figsize=(11, 7.5), layout="constrained")
@@ -110,7 +111,7 @@ def save_figures(records: dict, out: Path) -> list[Path]:
         plot_linear_velocity(row[0], records[m], f"{m}: translational velocity")
         plot_angular_velocity(row[1], records[m], f"{m}: angular velocity")
     fig.suptitle("roll 180 deg: camera twist (camera frame)")
-    paths.append(out / f"{NAME}_velocities.png")
+    paths.append(file_in(out, NAME, "_velocities.png"))
     fig.savefig(paths[-1], dpi=DPI)
     return paths
 
