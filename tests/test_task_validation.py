@@ -81,6 +81,7 @@ def test_replay_path_refuses_an_unsafe_name(tmp_path):
 
     assert replay_path(tmp_path / "run.html", "t1") == tmp_path / "run_t1.html"
     assert replay_path(str(tmp_path / "{name}.html"), "t1") == tmp_path / "t1.html"
+    assert replay_path(tmp_path / "my run.html", "t1") == tmp_path / "my run_t1.html"
     for template in [tmp_path / "run.html", str(tmp_path / "{name}.html")]:
         with pytest.raises(ValueError):
             replay_path(template, "../x")

@@ -85,10 +85,11 @@ def replay_path(template: str | Path, task_name: str) -> Path:
     ``run_arm_roll_180.html``). Always per task: the batch runner hands :func:`run_task` a
     one-task copy of the suite, so the suite size is unknown here."""
     text = str(template)
-    if "{name}" in text:  # a safe name (vsdrake.filenames): it adds no directory level
-        return Path(text.replace("{name}", check_name(task_name, "task name")))
+    name = check_name(task_name, "task name")  # a safe name adds no directory level
+    if "{name}" in text:
+        return Path(text.replace("{name}", name))
     template = Path(text)
-    return file_in(template.parent, f"{template.stem}_{task_name}", template.suffix or ".html")
+    return template.with_name(f"{template.stem}_{name}{template.suffix or '.html'}")
 
 
 def _planned_path_O(
