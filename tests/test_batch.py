@@ -75,8 +75,10 @@ def lines(path: Path) -> list[str]:
     return path.read_text().splitlines() if path.exists() else []
 
 
-def assert_same_results(a: list[dict], b: list[dict], rtol: float = 1e-12) -> None:
-    """Same tasks in the same order, same keys, numbers equal to ``rtol`` (not wall time)."""
+def assert_same_results(
+    a: list[dict], b: list[dict], rtol: float = 1e-12, ignore: tuple = ("wall_time_s",)
+) -> None:
+    """Same tasks in the same order, same keys, numbers equal to ``rtol`` (not ``ignore``)."""
     assert [r["name"] for r in a] == [r["name"] for r in b]
 
     def same(x, y, key):
@@ -92,7 +94,7 @@ def assert_same_results(a: list[dict], b: list[dict], rtol: float = 1e-12) -> No
 
     for ra, rb in zip(a, b, strict=True):
         assert ra.keys() == rb.keys(), ra["name"]
-        for key in ra.keys() - {"wall_time_s"}:
+        for key in ra.keys() - set(ignore):
             same(ra[key], rb[key], f"{ra['name']}.{key}")
 
 
@@ -158,9 +160,10 @@ def test_a_killed_worker_is_replaced_and_its_tasks_resubmitted(tmp_path):
     results = run_suite(suite, RunConfig(), tmp_path / "r.json", workers=2, task_fn=fake_task)
     assert marker.exists()
     assert [r["status"] for r in results] == ["converged"] * 6
-    assert_same_results(
+    assert_same_results(  # the suites differ in t2's extra, so in t2's fingerprint
         results,
         run_suite(fake_suite(6), RunConfig(), tmp_path / "s.json", workers=0, task_fn=fake_task),
+        ignore=("wall_time_s", "fingerprint"),
     )
 
 
@@ -196,17 +199,20 @@ def test_resume_runs_only_what_is_missing(tmp_path):
     assert CALLS == []
 
 
-def test_resume_keeps_task_errors_and_refuses_another_method(tmp_path):
+def test_resume_keeps_task_errors_and_reruns_another_method(tmp_path):
     suite = fake_suite(2, t0={"raise": True})
     out = tmp_path / "r.json"
     first = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task)
     CALLS.clear()
     assert run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task, resume=True) == first
     assert CALLS == []
-    with pytest.raises(ValueError, match="holds 'planned' results"):
-        run_suite(suite, RunConfig(method="classical"), out, workers=0, resume=True)
-    # without --resume the stream starts afresh
-    run_suite(fake_suite(2), RunConfig(), out, workers=0, task_fn=fake_task)
+    plans = []
+    classical = run_suite(suite, RunConfig(method="classical"), out, workers=0,
+                          task_fn=fake_task, resume=True, on_start=lambda n, p: plans.append(p))
+    assert CALLS == ["t0", "t1"] and [r["method"] for r in classical] == ["classical"] * 2
+    assert set(plans[0].rerun.values()) == {"settings differ: method"}
+    # --overwrite starts the stream afresh
+    run_suite(fake_suite(2), RunConfig(), out, workers=0, task_fn=fake_task, overwrite=True)
     assert [json.loads(s)["status"] for s in lines(stream_path(out))] == ["converged"] * 2
 
 

@@ -33,11 +33,15 @@ Failures
     reschedules tasks of a lost worker itself; its ``KilledWorker`` (after
     ``distributed.scheduler.allowed-failures`` losses) is recorded as an executor error.
 
-Resume
-    With ``resume=True`` the stream is read back (a truncated last line is skipped) and only
-    the tasks without a result are run; executor errors count as missing, task errors do
-    not (delete their lines to rerun them). New results are appended; lines already
-    written are never rewritten. Resuming a stream of another method raises ``ValueError``.
+Resume and one writer
+    The stream is locked (``flock``) while a run writes it; a second run on the same OUT is
+    refused (:class:`~vsdrake.app.stream.StreamBusy`). Every line carries the task's
+    fingerprint and the run settings. With ``resume=True`` the stream is read back (a
+    truncated last line is skipped) and a result is kept only if its fingerprint matches (same
+    task content, same settings) and it is not an executor error; task errors are kept
+    (delete their lines to rerun them). New results are appended; lines already written are
+    never rewritten. Without ``resume`` a stream holding results is refused unless
+    ``overwrite=True`` (an interrupted run's results are never erased silently).
 """
 
 from __future__ import annotations
@@ -63,50 +67,38 @@ from dataclasses import replace
 from pathlib import Path
 
 from vsdrake.app.runner import RunConfig, run_task
-from vsdrake.jsonio import dumps, write_json
+from vsdrake.app.stream import (
+    ResultStream,
+    ResumePlan,
+    fingerprint,
+    plan_resume,
+    read_stream,
+    run_settings,
+    stream_path,
+)
+from vsdrake.app.workers import init_worker, logged_warnings
+from vsdrake.jsonio import write_json
 from vsdrake.sim.metrics import task_geometry
 from vsdrake.tasks import Task, TaskSuite
 
-__all__ = ["run_suite", "stream_path", "read_stream", "TaskFn", "ResultCallback"]
+__all__ = [
+    "run_suite", "stream_path", "read_stream", "StreamHasResults", "TaskFn", "ResultCallback",
+    "StartCallback",
+]
 
 log = logging.getLogger(__name__)
 
 #: ``task_fn(suite, task, config) -> result dict``; picklable (a module-level function).
 TaskFn = Callable[[TaskSuite, Task, RunConfig], dict]
-#: ``on_result(n_done, n_total, result)``, called in the calling process for each new result.
+#: ``on_result(n_done, n_total, result)``, called in the calling process for each new result
+#: (``n_total``: the tasks run this time, ``n_done``: those of them finished).
 ResultCallback = Callable[[int, int, dict], None]
+#: ``on_start(n_tasks, resume_plan)``, called once the stream is locked, before any task runs.
+StartCallback = Callable[[int, ResumePlan], None]
 
 
-def stream_path(out: str | os.PathLike) -> Path:
-    """The JSON Lines stream beside the final JSON: ``x.json`` -> ``x.jsonl``, else ``x.jsonl``
-    appended (``x`` -> ``x.jsonl``)."""
-    out = Path(out)
-    return out.with_suffix(".jsonl") if out.suffix == ".json" else Path(f"{out}.jsonl")
-
-
-def read_stream(path: str | os.PathLike) -> dict[str, dict]:
-    """Results of a JSON Lines stream by task name (the last line of a name wins).
-
-    Missing file: ``{}``. Lines that do not parse (a line cut by a kill) or are not result
-    objects are skipped with a warning.
-    """
-    path = Path(path)
-    if not path.exists():
-        return {}
-    found: dict[str, dict] = {}
-    for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        if not line.strip():
-            continue
-        try:
-            entry = json.loads(line)
-        except json.JSONDecodeError:
-            log.warning("%s:%d: skipping a line that does not parse (cut by a kill?)", path, k)
-            continue
-        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
-            log.warning("%s:%d: skipping a line that is not a result entry", path, k)
-            continue
-        found[entry["name"]] = entry
-    return found
+class StreamHasResults(ValueError):
+    """The stream holds results of an earlier run, and neither resume nor overwrite was asked."""
 
 
 def _error_result(
@@ -130,7 +122,8 @@ def _call(task_fn: TaskFn, suite: TaskSuite, task: Task, config: RunConfig) -> d
     """Run one task in a worker; an exception of ``task_fn`` becomes an error result, so any
     exception that leaves a future is the executor's."""
     try:
-        result = dict(task_fn(suite, task, config))
+        with logged_warnings(task.name):
+            result = dict(task_fn(suite, task, config))
     except Exception as err:  # noqa: BLE001 - recorded; the other tasks still run
         log.warning("task %s raised: %s: %s", task.name, type(err).__name__, err)
         return _error_result(suite, task, config, f"{type(err).__name__}: {err}", False)
@@ -157,11 +150,22 @@ TASKS_PER_WORKER_PROCESS = 100
 
 
 def _process_pool(workers: int) -> ProcessPoolExecutor:
+    """Spawned workers that die with this process (:func:`vsdrake.app.workers.init_worker`)."""
     return ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         max_tasks_per_child=TASKS_PER_WORKER_PROCESS,
+        initializer=init_worker,
+        initargs=(os.getpid(), logging.getLogger("vsdrake").getEffectiveLevel()),
     )
+
+
+def _terminate_workers(executor: Executor) -> None:
+    """Stop the worker processes of a local pool now (on an interruption): their tasks'
+    results would be lost anyway, and the interpreter would otherwise wait for them."""
+    for proc in list((getattr(executor, "_processes", None) or {}).values()):
+        with contextlib.suppress(Exception):
+            proc.terminate()
 
 
 @contextlib.contextmanager
@@ -182,41 +186,22 @@ def _dask_executor(address: str) -> Iterator[tuple[Executor, int]]:
 
 
 class _Sink:
-    """The results known so far: appends each new one to the stream (one flushed line)."""
+    """The results known so far: appends each new one to the locked stream, with the task's
+    fingerprint and the run settings (see :mod:`vsdrake.app.stream`)."""
 
-    def __init__(
-        self,
-        stream: Path,
-        known: dict[str, dict],
-        total: int,
-        append: bool,
-        on_result: ResultCallback | None,
-    ):
-        self.stream, self.known, self.total, self.on_result = stream, known, total, on_result
-        self.append, self.file = append, None
-
-    def __enter__(self) -> _Sink:
-        self.stream.parent.mkdir(parents=True, exist_ok=True)
-        self.file = self.stream.open("a" if self.append else "w", encoding="utf-8")
-        if self.append and self.stream.stat().st_size:
-            with self.stream.open("rb") as f:
-                f.seek(-1, os.SEEK_END)
-                if f.read(1) != b"\n":  # a line cut by a kill: start a new one
-                    self.file.write("\n")
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.file.close()
+    def __init__(self, stream: ResultStream, known: dict[str, dict], fingerprints: dict,
+                 settings: dict, total: int, on_result: ResultCallback | None):
+        self.stream, self.known, self.fingerprints = stream, known, fingerprints
+        self.settings, self.total, self.on_result, self.done = settings, total, on_result, 0
 
     def add(self, result: dict) -> None:
-        line = dumps(result)
-        self.file.write(line + "\n")
-        self.file.flush()
-        os.fsync(self.file.fileno())
-        self.known[result["name"]] = json.loads(line)  # exactly what a resume reads back
-        log.info("%s: %s", result["name"], result.get("status"))
+        result = dict(result, fingerprint=self.fingerprints[result["name"]],
+                      settings=self.settings)
+        self.known[result["name"]] = self.stream.add(result)  # exactly what a resume reads
+        self.done += 1
+        log.debug("%s: %s", result["name"], result.get("status"))
         if self.on_result is not None:
-            self.on_result(len(self.known), self.total, self.known[result["name"]])
+            self.on_result(self.done, self.total, self.known[result["name"]])
 
 
 def _schedule(
@@ -302,6 +287,10 @@ def _schedule(
             )
             executor.shutdown(wait=False, cancel_futures=True)
             executor = new_executor()
+    except BaseException:  # KeyboardInterrupt, SIGTERM: stop the workers, keep the stream
+        if new_executor is not None:
+            _terminate_workers(executor)
+        raise
     finally:
         if new_executor is not None:
             executor.shutdown(wait=not in_flight, cancel_futures=True)
@@ -315,28 +304,33 @@ def run_suite(
     workers: int = 1,
     scheduler: str | None = None,
     resume: bool = False,
+    overwrite: bool = False,
     executor: Executor | None = None,
     max_in_flight: int | None = None,
     task_fn: TaskFn = run_task,
     on_result: ResultCallback | None = None,
+    on_start: StartCallback | None = None,
 ) -> list[dict]:
     """Run every task of ``suite``; write ``OUT.jsonl`` as results come and ``OUT`` at the end.
 
     Parameters
     ----------
     suite : the tasks.
-    config : run settings shared by all tasks (``config.method`` is checked on resume).
+    config : run settings shared by all tasks (part of every result's fingerprint).
     out : final JSON file ``{"results": [...]}`` (task order); the stream is
-        :func:`stream_path` ``(out)``.
+        :func:`stream_path` ``(out)``, locked while this runs.
     workers : local worker processes (``0``: run in the calling process); ignored when
         ``scheduler`` or ``executor`` is given.
     scheduler : Dask scheduler address (``"tcp://host:8786"``), or None.
-    resume : keep the results already in the stream; run only the missing tasks.
+    resume : keep the results already in the stream whose fingerprint matches (same task
+        content, same settings); run the others (:func:`vsdrake.app.stream.plan_resume`).
+    overwrite : without ``resume``, empty a stream that holds results (otherwise refused).
     executor : a ``concurrent.futures.Executor`` to use instead (not shut down here; a
         broken one is not replaced).
     max_in_flight : tasks submitted at once (default: the executor's worker slots).
     task_fn : picklable ``task_fn(suite, task, config) -> dict`` (default :func:`run_task`).
     on_result : called as ``on_result(n_done, n_total, result)`` for each new result.
+    on_start : called as ``on_start(len(suite), resume_plan)`` before the first task runs.
 
     Returns
     -------
@@ -346,30 +340,37 @@ def run_suite(
     Raises
     ------
     ValueError
-        ``workers < 0``, or ``resume`` on a stream holding another method's results.
+        ``workers < 0``; ``--out`` ending in ``.jsonl``; :class:`StreamHasResults`.
+    vsdrake.app.stream.StreamBusy
+        Another process is writing the same stream.
     """
     if workers < 0:
         raise ValueError(f"workers must be >= 0, got {workers}")
     if max_in_flight is not None and max_in_flight < 1:
         raise ValueError(f"max_in_flight must be >= 1, got {max_in_flight}")
     out = Path(out)
-    stream = stream_path(out)
-    names = set(suite.names)
-    known: dict[str, dict] = {}
-    if resume:
-        for name, entry in read_stream(stream).items():
-            if entry.get("method", config.method) != config.method:
-                raise ValueError(
-                    f"{stream}: holds {entry.get('method')!r} results (task "
-                    f"{name!r}), not {config.method!r}; use another --out"
+    with ResultStream(stream_path(out)) as stream:
+        found = stream.read()
+        if resume:
+            plan = plan_resume(suite, config, found)
+        else:
+            if found and not overwrite:
+                raise StreamHasResults(
+                    f"{stream.path} holds {len(found)} result(s) of an earlier run: use "
+                    "--resume to keep them and run the rest, --overwrite to start afresh, or "
+                    "another --out"
                 )
-            if name not in names:
-                log.warning("%s: ignoring result of task %r, not in the suite", stream, name)
-            elif not entry.get("executor_error"):
-                known[name] = entry
-    todo = [i for i, t in enumerate(suite.tasks) if t.name not in known]
-    log.info("%d task(s) to run, %d already done", len(todo), len(suite) - len(todo))
-    with _Sink(stream, known, len(suite), resume, on_result) as sink:
+            stream.truncate()
+            plan = ResumePlan(rerun=dict.fromkeys(suite.names, "no result"))
+        stream.start_line()
+        if resume:
+            log.info("%s", plan.summary())
+        if on_start is not None:
+            on_start(len(suite), plan)
+        todo = [i for i, t in enumerate(suite.tasks) if t.name in plan.rerun]
+        prints = {t.name: fingerprint(suite, t, config) for t in suite.tasks}
+        sink = _Sink(stream, dict(plan.reused), prints, run_settings(config), len(todo),
+                     on_result)
         if todo:
             with contextlib.ExitStack() as stack:
                 new = None
@@ -384,7 +385,6 @@ def run_suite(
                     new = lambda: _process_pool(workers)  # noqa: E731
                     ex, slots = new(), workers
                 _schedule(suite, todo, config, task_fn, sink, new, ex, max_in_flight or slots)
-        known = sink.known
-    results = [known[name] for name in suite.names]
-    write_json(out, {"results": results})
+        results = [sink.known[name] for name in suite.names]
+        write_json(out, {"results": results})
     return results

@@ -1,0 +1,136 @@
+"""Resume reuses only results of the same task content and settings; one writer per stream;
+an earlier run's results are never erased silently (vsdrake.app.stream, vsdrake.app.batch)."""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import json
+
+import numpy as np
+import pytest
+
+from tests.test_batch import CALLS, fake_suite, fake_task, lines
+from vsdrake.app.batch import StreamHasResults, run_suite, stream_path
+from vsdrake.app.runner import RunConfig, with_overrides
+from vsdrake.app.stream import OUTPUT_FIELDS, StreamBusy, fingerprint, run_settings
+from vsdrake.tasks import Task
+
+
+def _run(suite, config, out, **kw):
+    return run_suite(suite, config, out, workers=0, task_fn=fake_task, **kw)
+
+
+def test_results_carry_fingerprint_and_settings(tmp_path):
+    suite = fake_suite(2)
+    config = with_overrides(RunConfig(), gain=2.0)
+    results = _run(suite, config, tmp_path / "r.json")
+    for r, t in zip(results, suite.tasks, strict=True):
+        assert r["fingerprint"] == fingerprint(suite, t, config)
+        assert r["settings"]["controller"]["gain"] == 2.0
+        assert r["settings"]["method"] == "planned"
+        assert not set(OUTPUT_FIELDS) & set(r["settings"])
+    assert [json.loads(s) for s in lines(stream_path(tmp_path / "r.json"))] == results
+
+
+def test_resume_with_other_settings_reruns_everything_and_says_why(tmp_path):
+    suite = fake_suite(3)
+    out = tmp_path / "r.json"
+    _run(suite, with_overrides(RunConfig(), gain=2.0), out)
+    starts = []
+    CALLS.clear()
+    results = _run(suite, with_overrides(RunConfig(), gain=4.0), out, resume=True,
+                   on_start=lambda n, plan: starts.append((n, plan)))
+    assert CALLS == ["t0", "t1", "t2"]
+    assert all(r["settings"]["controller"]["gain"] == 4.0 for r in results)
+    (n, plan), = starts
+    assert n == 3 and not plan.reused
+    assert set(plan.rerun.values()) == {"settings differ: controller.gain"}
+    assert "running 3" in plan.summary() and "controller.gain" in plan.summary()
+
+
+def test_resume_reruns_a_task_whose_poses_changed_under_the_same_name(tmp_path):
+    suite = fake_suite(3)
+    out = tmp_path / "r.json"
+    _run(suite, RunConfig(), out)
+    t1 = suite.tasks[1]
+    moved = Task(t1.name, t1.X_OC_initial, suite.tasks[2].X_OC_desired, extra=t1.extra)
+    changed = dataclasses.replace(suite, tasks=(suite.tasks[0], moved, suite.tasks[2]))
+    plans = []
+    CALLS.clear()
+    results = _run(changed, RunConfig(), out, resume=True, on_start=lambda n, p: plans.append(p))
+    assert CALLS == ["t1"]
+    assert plans[0].rerun == {"t1": "task changed"} and set(plans[0].reused) == {"t0", "t2"}
+    assert results[1]["fingerprint"] == fingerprint(changed, moved, RunConfig())
+
+
+def test_output_locations_do_not_change_the_fingerprint_but_every_other_field_does():
+    suite = fake_suite(1)
+    task = suite.tasks[0]
+    base = RunConfig()
+    fp = fingerprint(suite, task, base)
+    for key in OUTPUT_FIELDS:
+        assert fingerprint(suite, task, dataclasses.replace(base, **{key: "somewhere"})) == fp
+    for kw in ({"gain": 3.0}, {"max_time_s": 5.0}, {"noise_std": 0.1}, {"seed": 1},
+               {"policy": "paper"}, {"method": "classical"}, {"duration_s": 9.0}):
+        assert fingerprint(suite, task, with_overrides(base, **kw)) != fp, kw
+
+    @dataclasses.dataclass(frozen=True)
+    class Extended(RunConfig):  # a field added later is covered without touching stream.py
+        new_knob: float = 1.0
+
+    assert "new_knob" in run_settings(Extended())
+    assert fingerprint(suite, task, Extended(new_knob=2.0)) != fingerprint(suite, task, Extended())
+
+
+def test_older_stream_lines_without_fingerprint_are_rerun(tmp_path):
+    suite = fake_suite(2)
+    out = tmp_path / "r.json"
+    results = _run(suite, RunConfig(), out)
+    old = {k: v for k, v in results[0].items() if k not in ("fingerprint", "settings")}
+    stream_path(out).write_text(json.dumps(old) + "\n" + json.dumps(results[1]) + "\n")
+    plans = []
+    CALLS.clear()
+    _run(suite, RunConfig(), out, resume=True, on_start=lambda n, p: plans.append(p))
+    assert CALLS == ["t0"] and plans[0].rerun == {"t0": "no fingerprint (older stream)"}
+
+
+def test_a_second_writer_is_refused_and_the_first_keeps_its_results(tmp_path):
+    suite = fake_suite(2)
+    out = tmp_path / "r.json"
+    _run(suite, RunConfig(), out)
+    before = stream_path(out).read_bytes()
+    with stream_path(out).open("a") as held:
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)  # a run writing it
+        for kw in ({"resume": True}, {"overwrite": True}):
+            with pytest.raises(StreamBusy, match="another vsdrake run"):
+                _run(suite, RunConfig(), out, **kw)
+    assert stream_path(out).read_bytes() == before
+
+
+def test_a_rerun_without_resume_keeps_the_earlier_results_unless_overwrite(tmp_path):
+    suite = fake_suite(3)
+    out = tmp_path / "r.json"
+    first = _run(suite, RunConfig(), out)
+    before = stream_path(out).read_bytes()
+    with pytest.raises(StreamHasResults, match="3 result.*--resume.*--overwrite"):
+        _run(suite, RunConfig(), out)
+    assert stream_path(out).read_bytes() == before
+    again = _run(suite, RunConfig(), out, overwrite=True)
+    assert len(lines(stream_path(out))) == 3
+    assert [r["x"] for r in again] == [r["x"] for r in first]
+
+
+def test_out_ending_in_jsonl_is_refused(tmp_path):
+    with pytest.raises(ValueError, match=r"--out .*x\.jsonl.*final JSON.*x\.json"):
+        _run(fake_suite(1), RunConfig(), tmp_path / "x.jsonl")
+    assert not (tmp_path / "x.jsonl.jsonl").exists()
+
+
+def test_fingerprint_covers_the_camera_and_target(tmp_path):
+    suite = fake_suite(1)
+    task = suite.tasks[0]
+    fp = fingerprint(suite, task, RunConfig())
+    cam = dataclasses.replace(suite.camera, K=np.diag([0.02, 0.02, 1.0]))
+    assert fingerprint(dataclasses.replace(suite, camera=cam), task, RunConfig()) != fp
+    assert fingerprint(dataclasses.replace(suite, meta={"note": "x"}), task, RunConfig()) == fp
