@@ -47,7 +47,6 @@ Resume and one writer
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import math
 import multiprocessing

@@ -1,13 +1,31 @@
-"""The ``vsdrake`` command: ``plan``, ``run``, ``tasks``, ``report`` (see ``vsdrake --help``)."""
+"""The ``vsdrake`` command: ``plan``, ``run``, ``tasks``, ``report``, ``bench`` (see ``vsdrake
+--help``).
+
+Every command checks its options (:mod:`vsdrake.app.options`) and output paths
+(:mod:`vsdrake.app.paths`) before any work starts, and ends with one of the exit codes of
+:data:`vsdrake.app.options.EXIT_CODES_HELP`.
+"""
 
 from __future__ import annotations
 
 import argparse
 import logging
 import os
+import signal
 import sys
+import threading
 
+from vsdrake.app.options import (
+    EXIT_BAD_INPUT,
+    EXIT_CODES_HELP,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TASK_FAILED,
+    validate_numeric_options,
+)
+from vsdrake.app.paths import check_output_dir, check_output_file
 from vsdrake.app.runner import METHODS, PLANTS, RunConfig, plan_task
+from vsdrake.app.workers import LOG_FORMAT
 from vsdrake.jsonio import write_json
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
 from vsdrake.sim.simulate import RunOptions
@@ -42,9 +60,7 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args, method: str = "planned") -> RunConfig:
-    """Build (and validate) a :class:`RunConfig` from parsed arguments."""
-    if not args.rate > 0.0:
-        raise ValueError(f"--rate must be > 0, got {args.rate}")
+    """Build a :class:`RunConfig` from parsed (and validated) arguments."""
     ctrl = ControllerConfig(
         period_s=1.0 / args.rate,
         gain=args.gain,
@@ -77,10 +93,11 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
 
 
 def cmd_plan(args) -> int:
+    check_output_file(args.out, "--out", {"--tasks": args.tasks})
+    if args.figures:
+        check_output_dir(args.figures, "--figures")
     suite = load_tasks(args.tasks)
     config = config_from_args(args)
-    if args.samples < 2:
-        raise ValueError(f"--samples must be >= 2, got {args.samples}")
     plans = []
     for task in suite.tasks:
         try:
@@ -92,47 +109,62 @@ def cmd_plan(args) -> int:
     print(f"wrote {len(plans)} plan(s) to {args.out}")
     for p in plans:
         line = p.get("variant", "error")
-        print(f"  {p['name']}: {line} {p.get('duration_s', float('nan')):.2f} s"
+        duration = p.get("duration_s")
+        print(f"  {p['name']}: {line} " + ("-" if duration is None else f"{duration:.2f} s")
               + (f"  warnings: {p['warnings']}" if p["warnings"] else ""))
     if args.figures:
         from vsdrake.plots.figure_sets import save_plan_figures
 
         for path in save_plan_figures(suite, plans, args.figures):
             print(f"  figure {path}")
-    return 0 if all("error" not in p for p in plans) else 1
+    return EXIT_OK if all("error" not in p for p in plans) else EXIT_TASK_FAILED
+
+
+def check_run_outputs(args) -> None:
+    """The output paths of ``vsdrake run`` (and commands like it), before anything runs."""
+    from vsdrake.app.stream import stream_path
+
+    inputs = {"--tasks": args.tasks}
+    check_output_file(args.out, "--out", inputs)
+    check_output_file(stream_path(args.out), "--out (its stream)", inputs)
+    for option, value in (("--save-logs", args.save_logs), ("--plots", args.plots)):
+        if value:
+            check_output_dir(value, option)
+    if args.meshcat:
+        check_output_file(args.meshcat, "--meshcat", inputs)
 
 
 def cmd_run(args) -> int:
-    from vsdrake.app.batch import run_suite, stream_path
+    from vsdrake.app.batch import run_suite
+    from vsdrake.app.progress import Progress, summary_lines
+    from vsdrake.app.stream import stream_path
 
+    check_run_outputs(args)
     suite = load_tasks(args.tasks)
     config = config_from_args(args, args.method)
-
-    def progress(done: int, total: int, r: dict) -> None:
-        print(f"[{done}/{total}] {r['name']}: {r['status']}", flush=True)
-
+    progress = Progress(quiet=args.quiet)
     workers = args.workers
     if workers is None:  # local processes by default: one per core, at most one per task
         workers = max(1, min(os.cpu_count() or 1, len(suite.tasks)))
     try:
         results = run_suite(suite, config, args.out, workers=workers,
                             scheduler=args.scheduler, resume=args.resume,
-                            on_result=None if args.quiet else progress)
-    except (ImportError, OSError) as err:  # no dask; scheduler unreachable
+                            overwrite=args.overwrite, on_start=progress.start,
+                            on_result=progress.result)
+    except ImportError as err:  # no dask
         print(f"vsdrake run: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
+        progress.close()
         print(f"vsdrake run: interrupted; finished results are kept in {stream_path(args.out)}; "
               "rerun with --resume to run the rest", file=sys.stderr)
-        return 130
-    n_conv = sum(r["status"] == "converged" for r in results)
-    print(f"wrote {len(results)} result(s) to {args.out} (stream {stream_path(args.out)}): "
-          f"{n_conv} converged")
-    for r in results:
-        print(f"  {r['name']}: {r['status']}"
-              + (f" ({r['final_position_error_m']:.2e} m, {r['final_rotation_error_deg']:.2e} deg)"
-                 if "final_position_error_m" in r else f" {r.get('message', '')}"))
-    return 0
+        return EXIT_INTERRUPTED
+    progress.close()
+    print(f"wrote {len(results)} result(s) to {args.out} (stream {stream_path(args.out)})")
+    for line in summary_lines(results, quiet=args.quiet):
+        print(line)
+    failed = any(r.get("status") == "error" or r.get("output_errors") for r in results)
+    return EXIT_TASK_FAILED if failed else EXIT_OK
 
 
 def cmd_tasks(args) -> int:
@@ -140,6 +172,7 @@ def cmd_tasks(args) -> int:
     from vsdrake.tasks.builtin import builtin_suite
     from vsdrake.tasks.suites import random_suite
 
+    check_output_file(args.out, "--out")
     if args.kind == "random":
         suite = random_suite(args.n, args.seed, distance_m=(args.distance_min, args.distance_max),
                              cone_deg=args.cone_deg, roll_deg=args.roll_deg,
@@ -161,6 +194,7 @@ def cmd_report(args) -> int:
         except ValueError:
             raise ValueError(f"{what}: expected comma-separated numbers, got {text!r}") from None
 
+    check_output_dir(args.out, "--out")
     paths = write_report(args.results, args.out, task_files=args.tasks or (),
                          rotation_bins=edges(args.rotation_bins, "--rotation-bins"),
                          distance_bins=edges(args.distance_bins, "--distance-bins"))
@@ -212,8 +246,13 @@ def add_run_parser(sub) -> None:
                    help="Dask scheduler address, e.g. tcp://host:8786 (needs vsdrake[dask]); "
                         "--workers is then ignored")
     r.add_argument("--resume", action="store_true",
-                   help="keep the results in OUT.jsonl and run only the missing tasks")
-    r.add_argument("-q", "--quiet", action="store_true", help="no line per finished task")
+                   help="keep the results in OUT.jsonl made by the same task content and "
+                        "settings; run the others (it says how many and why)")
+    r.add_argument("--overwrite", action="store_true",
+                   help="start OUT.jsonl afresh even if it holds results of an earlier run "
+                        "(without --resume or --overwrite such a stream is refused)")
+    r.add_argument("-q", "--quiet", action="store_true",
+                   help="nothing per task: no progress, only the summary at the end")
     add_controller_arguments(r)
     r.set_defaults(func=cmd_run)
 
@@ -278,8 +317,7 @@ def add_report_parser(sub) -> None:
 def cmd_bench(args) -> int:
     from vsdrake.app.bench import format_bench, run_bench
 
-    if args.repeats < 1:
-        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    check_output_file(args.out, "--out")
     result = run_bench(args.out, repeats=args.repeats, t_end=args.sim_time,
                        samples=args.samples, throughput_tasks=args.throughput_tasks,
                        workers=args.workers)
@@ -307,24 +345,49 @@ SUBCOMMANDS = [add_plan_parser, add_run_parser, add_tasks_parser, add_report_par
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="vsdrake", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="vsdrake", description="Planned image-based visual servoing on Drake: plan, run, "
+        "tasks, report, bench.", epilog=EXIT_CODES_HELP)
     parser.add_argument("-v", "--verbose", action="store_true")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in SUBCOMMANDS:
         add(sub)
+    _add_epilog(parser, EXIT_CODES_HELP)  # the exit codes in every command's -h
     return parser
+
+
+def _add_epilog(parser: argparse.ArgumentParser, text: str) -> None:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for command in action.choices.values():
+                command.epilog = command.epilog or text
+                _add_epilog(command, text)
+
+
+def _interrupt_on_sigterm(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+                        format=LOG_FORMAT)
+    logging.getLogger("vsdrake").setLevel(logging.INFO if args.verbose else logging.WARNING)
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt_on_sigterm) if in_main else None
     try:
+        validate_numeric_options(args)
         return args.func(args)
-    except (TaskFileError, ValueError, FileNotFoundError) as err:
+    except (TaskFileError, ValueError, OSError) as err:  # options, task file, paths, lock
         print(f"vsdrake {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"vsdrake {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

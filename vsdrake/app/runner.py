@@ -83,11 +83,18 @@ def replay_path(template: str | Path, task_name: str) -> Path:
     (no ``{name}``) ``_<task_name>`` inserted before the suffix (``run.html`` ->
     ``run_arm_roll_180.html``). Always per task: the batch runner hands :func:`run_task` a
     one-task copy of the suite, so the suite size is unknown here."""
+    from vsdrake.app.paths import task_output_path
+
     text = str(template)
     if "{name}" in text:
-        return Path(text.replace("{name}", task_name))
+        head, tail = Path(text).parent, Path(text).name
+        if "{name}" in str(head):
+            raise ValueError(f"--meshcat {template}: put {{name}} in the file name only")
+        return task_output_path(head, tail.replace("{name}", task_name))
     template = Path(text)
-    return template.with_name(f"{template.stem}_{task_name}{template.suffix or '.html'}")
+    return task_output_path(
+        template.parent, f"{template.stem}_{task_name}{template.suffix or '.html'}"
+    )
 
 
 def _planned_path_O(
@@ -113,27 +120,23 @@ def _planned_path_O(
     ]
 
 
-def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
-    """Scenario and closed loop of one task (raises on bad input).
+def plant_setup(suite: TaskSuite, task: Task, config: RunConfig, meshcat=None):
+    """``(camera_plant_factory, X_WO)`` of the task's plant: ``(None, None)`` for the free
+    camera; for the arm, its factory (drawn in ``meshcat`` if given) and the target pose."""
+    if config.plant != "arm":
+        return None, None
+    from diagrams.arm_plant import arm_task_setup
 
-    ``replay`` (a :class:`diagrams.replay.ServoReplay`, optional) gets the camera frustum
-    animated along the real path and, with the arm, the arm drawn by ``MeshcatVisualizer``.
-    """
+    path = None
+    if task.X_WO is None and config.method == "planned":
+        path = _planned_path_O(suite, task, config)
+    return arm_task_setup(task, meshcat=meshcat, path_O=path)
+
+
+def _build(suite: TaskSuite, task: Task, config: RunConfig, factory, X_WO):
     from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
     from vsdrake.tasks.scenario import scenario_from_task
 
-    factory = None
-    X_WO = None
-    if config.plant == "arm":
-        from diagrams.arm_plant import arm_task_setup
-
-        path = None
-        if task.X_WO is None and config.method == "planned":
-            path = _planned_path_O(suite, task, config)
-        meshcat = None if replay is None else replay.meshcat
-        factory, X_WO = arm_task_setup(task, meshcat=meshcat, path_O=path)
-    if replay is not None:
-        factory = replay.wrap(factory)
     sc = scenario_from_task(
         suite,
         task,
@@ -150,12 +153,25 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
     return build_classical_ibvs(sc, config.controller, **kw)
 
 
-def _error_result(task: Task, config: RunConfig, err: Exception, wall: float) -> dict:
+def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
+    """Scenario and closed loop of one task (raises on bad input).
+
+    ``replay`` (a :class:`diagrams.replay.ServoReplay`, optional) gets the camera frustum
+    animated along the real path and, with the arm, the arm drawn by ``MeshcatVisualizer``.
+    """
+    factory, X_WO = plant_setup(suite, task, config, None if replay is None else replay.meshcat)
+    if replay is not None:
+        factory = replay.wrap(factory)
+    return _build(suite, task, config, factory, X_WO)
+
+
+def _error_result(task: Task, config: RunConfig, err: BaseException, wall: float) -> dict:
+    kind = "Drake failure" if isinstance(err, SystemExit) else type(err).__name__
     return {
         "name": task.name,
         "method": config.method,
         "status": "error",
-        "message": f"{type(err).__name__}: {err}",
+        "message": f"{kind}: {err}",
         "converged": False,
         "wall_time_s": wall,
     }
@@ -166,7 +182,9 @@ def run_task(suite: TaskSuite, task: Task | str, config: RunConfig) -> dict:
 
     Besides the metrics of :func:`~vsdrake.sim.metrics.compute_metrics`, every entry (errors
     too) has the task's difficulty ``task_rotation_deg`` and ``task_distance_ratio``
-    (:func:`~vsdrake.sim.metrics.task_geometry`), computed from the task's true poses.
+    (:func:`~vsdrake.sim.metrics.task_geometry`), computed from the task's true poses. An
+    output that cannot be written after a good simulation (log, plots, replay) keeps the
+    metrics and adds ``output_errors`` (a list of ``"what: Error: message"``).
     """
     from vsdrake.sim.metrics import task_geometry
 
@@ -176,49 +194,83 @@ def run_task(suite: TaskSuite, task: Task | str, config: RunConfig) -> dict:
     return result
 
 
+def _simulate(suite: TaskSuite, task: Task, config: RunConfig):
+    """``(loop, record, replay)``: the task simulated, with a Meshcat replay if asked."""
+    from vsdrake.sim.simulate import simulate, simulate_with_replay
+
+    if not config.meshcat:
+        loop = build_loop(suite, task, config)
+        return loop, simulate(loop, config.options), None
+    from diagrams.replay import ServoReplay
+
+    replay = ServoReplay()
+    factory, X_WO = plant_setup(suite, task, config, replay.meshcat)
+    built = []
+
+    def build(wrapped_factory):
+        built.append(_build(suite, task, config, wrapped_factory, X_WO))
+        return built[-1]
+
+    record, _ = simulate_with_replay(build, config.options, None, factory, replay=replay,
+                                     include_arm=config.plant == "arm")
+    return built[-1], record, replay
+
+
+def _write_outputs(task: Task, config: RunConfig, record, replay, result: dict) -> None:
+    """Save the log, figures and replay the config asks for; a failure is recorded in
+    ``result["output_errors"]`` and the others are still written."""
+    from vsdrake.app.paths import task_output_path
+    from vsdrake.sim.record import save_record
+
+    def save_replay():
+        result["replay_file"] = str(replay.save_html(replay_path(config.meshcat, task.name)))
+
+    def save_log():
+        path = task_output_path(config.save_logs, f"{task.name}_{config.method}.npz")
+        result["log_file"] = str(save_record(record, path))
+
+    def save_plots():
+        from vsdrake.plots.figure_sets import save_run_figures
+
+        result["plot_files"] = [str(p) for p in save_run_figures(record, config.plots)]
+
+    errors = []
+    for what, wanted, write in (("replay", replay is not None, save_replay),
+                                ("log", config.save_logs, save_log),
+                                ("plots", config.plots, save_plots)):
+        if not wanted:
+            continue
+        try:
+            write()
+        except Exception as err:  # noqa: BLE001 - the metrics are kept, the failure recorded
+            errors.append(f"{what}: {type(err).__name__}: {err}")
+            log.warning("task %s: %s could not be written: %s", task.name, what, err)
+    if errors:
+        result["output_errors"] = errors
+
+
 def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
     from vsdrake.sim.metrics import compute_metrics
-    from vsdrake.sim.record import save_record
-    from vsdrake.sim.simulate import simulate
 
     wall0 = time.perf_counter()
     try:
-        replay = None
-        if config.meshcat:
-            from diagrams.replay import ServoReplay
-
-            replay = ServoReplay()
-        loop = build_loop(suite, task, config, replay)
-        if replay is not None:
-            replay.draw_scenario(loop.scenario)
-            if config.plant == "arm":
-                replay.include_arm()  # default ArmConfig: base at the world origin
-            replay.start_recording()
-        record = simulate(loop, config.options)
+        loop, record, replay = _simulate(suite, task, config)
         result = compute_metrics(record)
         if config.plant == "arm":
             from vsdrake.sim.arm_metrics import record_joint_metrics
 
             result.update(record_joint_metrics(record))
-        result["wall_time_s"] = time.perf_counter() - wall0
-        if replay is not None:
-            replay.finish(record)
-            path = replay_path(config.meshcat, task.name)
-            result["replay_file"] = str(replay.save_html(path))
-        if config.save_logs:
-            path = Path(config.save_logs) / f"{task.name}_{config.method}.npz"
-            result["log_file"] = str(save_record(record, path))
-        if config.plots:
-            from vsdrake.plots.figure_sets import save_run_figures
-
-            result["plot_files"] = [str(p) for p in save_run_figures(record, config.plots)]
         extra = getattr(loop, "extra_metrics", None)
         if callable(extra):
             result.update(extra(record))
-        return result
-    except Exception as err:  # noqa: BLE001 - recorded, the other tasks still run
+    except (Exception, SystemExit) as err:  # noqa: BLE001 - recorded, the other tasks run
+        if isinstance(err, SystemExit) and not isinstance(err.code, str):
+            raise  # a real exit request, not a failed Drake condition
         log.warning("task %s failed: %s", task.name, err)
         return _error_result(task, config, err, time.perf_counter() - wall0)
+    result["wall_time_s"] = time.perf_counter() - wall0
+    _write_outputs(task, config, record, replay, result)
+    return result
 
 
 def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 200) -> dict:

@@ -8,7 +8,15 @@ The simulation stops at the plan's end plus a settling time, or earlier when
   run is over; the status is then judged from the true final pose by the metrics).
 
 A controller exception (e.g. NaN measurements) ends the run with status ``error``; the logs
-up to that point are kept in the record either way.
+up to that point are kept in the record either way. So do, with a message saying what and
+when:
+
+- a floating-point overflow anywhere in the loop (numpy ``errstate(over="raise")`` while the
+  simulator runs, e.g. a gain so large that ``k e`` overflows): without this, an infinite
+  intermediate value would quietly become a zero twist;
+- a non-finite value in a logged signal (:func:`first_non_finite`);
+- a failed Drake condition, which pydrake raises as ``SystemExit`` (it passes ``except
+  Exception``; e.g. a negative or NaN end time).
 """
 
 from __future__ import annotations
@@ -174,11 +182,21 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
     status, message = "", ""
     wall0 = time.perf_counter()
     try:
-        simulator.Initialize()
-        simulator.AdvanceTo(t_end)
+        with np.errstate(over="raise"):
+            simulator.Initialize()
+            simulator.AdvanceTo(t_end)
         status, message = monitor.status, monitor.reason
-    except Exception as err:  # noqa: BLE001 - any failure is reported, logs are kept
-        status, message = "error", f"{type(err).__name__}: {err}"
+    except FloatingPointError as err:
+        t = simulator.get_context().get_time()
+        status = "error"
+        message = (f"non-finite value: floating-point overflow at t={t:.3f} s ({err}); a "
+                   "setting is too large for double precision (e.g. the gain)")
+        log.warning("%s: simulation stopped: %s", sc.name, message)
+    except (Exception, SystemExit) as err:  # noqa: BLE001 - reported, logs are kept
+        if isinstance(err, SystemExit) and not isinstance(err.code, str):
+            raise  # a real exit request, not a failed Drake condition
+        kind = "Drake failure" if isinstance(err, SystemExit) else type(err).__name__
+        status, message = "error", f"{kind}: {err}"
         log.warning("%s: simulation stopped: %s", sc.name, message)
     wall = time.perf_counter() - wall0
     context = simulator.get_context()
@@ -212,10 +230,30 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
         "wall_time_s": wall,
         "control_steps": int(round(context.get_time() / cfg.period_s)) + 1,
     }
-    return record_from_logs(loop, context, info)
+    record = record_from_logs(loop, context, info)
+    bad = first_non_finite(record)
+    if bad is not None and status == "":  # a normal end with NaN or inf in its logs
+        info["status"] = "error"
+        info["message"] = f"non-finite value: {bad}"
+        log.warning("%s: %s", sc.name, info["message"])
+    return record
 
 
-def simulate_with_replay(build, options, html_path: str | Path, factory=None):
+def first_non_finite(record: SimulationRecord) -> str | None:
+    """``"V_WC_C at t=1.240 s"`` for the first logged signal sample that is NaN or infinite
+    (None if all are finite)."""
+    for name in SIGNALS:
+        values = getattr(record, name, None)
+        if values is None or not np.issubdtype(np.asarray(values).dtype, np.floating):
+            continue
+        rows = np.flatnonzero(~np.all(np.isfinite(np.reshape(values, (len(values), -1))), 1))
+        if rows.size:
+            return f"{name} at t={record.t[rows[0]]:.3f} s"
+    return None
+
+
+def simulate_with_replay(build, options, html_path: str | Path | None, factory=None, *,
+                         replay=None, include_arm: bool = False):
     """Build, simulate and replay one closed loop; the usual sequence in one call.
 
     Parameters
@@ -223,19 +261,24 @@ def simulate_with_replay(build, options, html_path: str | Path, factory=None):
     build : ``build(camera_plant_factory) -> ServoLoop`` (e.g. a ``functools.partial`` of
         :func:`diagrams.servo_loops.build_planned_ibvs`).
     options : :class:`vsdrake.sim.simulate.RunOptions`.
-    html_path : where the self-contained HTML replay is written.
+    html_path : where the self-contained HTML replay is written (None: not written; the
+        caller saves ``replay`` itself).
     factory : the camera plant factory to wrap (default: the free-flying camera).
+    replay : the :class:`diagrams.replay.ServoReplay` to record into (default: a new one).
+    include_arm : frame the arm (at the world origin) in the replay's view.
 
     Returns
     -------
-    (record, html_path)
+    (record, html_path) (``html_path`` None if not written)
     """
     from diagrams.replay import ServoReplay
 
-    replay = ServoReplay()
+    replay = ServoReplay() if replay is None else replay
     loop = build(replay.wrap(factory))
     replay.draw_scenario(loop.scenario)
+    if include_arm:
+        replay.include_arm()  # default ArmConfig: base at the world origin
     replay.start_recording()
     record = simulate(loop, options)
     replay.finish(record)
-    return record, replay.save_html(html_path)
+    return record, None if html_path is None else replay.save_html(html_path)
