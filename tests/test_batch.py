@@ -297,6 +297,56 @@ def test_cli_run_survives_a_killed_worker(tmp_path, task_file):
     assert all(r["status"] != "error" for r in final), [r["message"] for r in final]
 
 
+def _alive(pid: int) -> bool:
+    """Running (a zombie waiting for a reaper counts as gone)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+def _wait_gone(pids: list[int], timeout: float = 30.0) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and any(map(_alive, pids)):
+        time.sleep(0.05)
+    return [p for p in pids if _alive(p)]
+
+
+def _workers_of(proc: subprocess.Popen, n: int = 2) -> list[int]:
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        workers = [p for p in _children(proc.pid) if _is_pool_worker(p)]
+        if len(workers) >= n:
+            return workers
+        time.sleep(0.02)
+    pytest.fail("no pool workers found")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_workers_exit_when_the_main_process_dies(tmp_path, task_file, sig):
+    """kill -9 (or SIGTERM) of `vsdrake run`: its worker processes do not run on."""
+    out = tmp_path / "r.json"
+    proc = _start_run(task_file, out)
+    workers: list[int] = []
+    try:
+        _wait_for_first_line(proc, stream_path(out))
+        workers = _workers_of(proc)
+        os.kill(proc.pid, sig)
+        rc = proc.wait(timeout=60)
+        left = _wait_gone(workers)
+    finally:
+        proc.kill()
+        for pid in workers:  # if the test fails: no orphans left behind
+            if _alive(pid):
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
+    assert not left, f"worker processes {left} outlived their parent"
+    if sig == signal.SIGTERM:
+        assert rc == 130 and "interrupted" in proc.stderr.read()
+    assert 1 <= len(lines(stream_path(out))) < 10  # the finished results are kept
+
+
 def test_cli_run_killed_then_resumed(tmp_path, task_file):
     out = tmp_path / "r.json"
     proc = _start_run(task_file, out)
@@ -305,9 +355,7 @@ def test_cli_run_killed_then_resumed(tmp_path, task_file):
         kids = _children(proc.pid)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-        for pid in kids:  # the orphaned pool workers (and resource tracker) of the killed run
-            with contextlib.suppress(OSError):
-                os.kill(pid, signal.SIGKILL)
+        assert not _wait_gone(kids)  # the workers (and resource tracker) end by themselves
     finally:
         proc.kill()
     before = lines(stream_path(out))
@@ -316,6 +364,7 @@ def test_cli_run_killed_then_resumed(tmp_path, task_file):
     stdout, stderr = resumed.communicate(timeout=180)
     assert resumed.returncode == 0, stderr
     done_before = {json.loads(s)["name"] for s in before if s.endswith("}")}
+    assert f"resume: reusing {len(done_before)} result(s)" in stderr
     after = lines(stream_path(out))
     assert after[: len(before)] == before
     assert len(after) == len(before) + 10 - len(done_before)  # only the missing ones ran
