@@ -248,3 +248,26 @@ def test_cli_report(tmp_path, capsys):
         == 2
     )
     assert main(["report", str(tmp_path / "missing.json"), "--out", str(tmp_path / "x")]) == 2
+
+
+@pytest.mark.parametrize("text", ["", "not json {", "[1, 2]"])
+def test_report_names_an_empty_or_non_json_file(tmp_path, capsys, text):
+    bad = tmp_path / "results.json"
+    bad.write_text(text)
+    assert main(["report", str(bad), "--out", str(tmp_path / "rep")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err
+    assert ("empty" in err) if not text else ("not JSON" in err or "not a results file" in err)
+
+
+def test_report_says_when_task_file_names_do_not_match(tmp_path, caplog):
+    suite = random_suite(2, 9)
+    save_tasks(suite, tmp_path / "tasks.json")
+    results = [{"name": "other_a", "method": "planned", "status": "converged"},
+               {"name": suite.names[0], "method": "planned", "status": "converged"}]
+    (tmp_path / "r.json").write_text(json.dumps({"results": results}))
+    assert main(["report", str(tmp_path / "r.json"), "--out", str(tmp_path / "rep"),
+                 "--tasks", str(tmp_path / "tasks.json")]) == 0
+    assert "1 result(s) have no task of their name in the --tasks file(s)" in caplog.text
+    assert "other_a" in caplog.text
+    assert "other_a" in (tmp_path / "rep" / "report.md").read_text()

@@ -63,7 +63,7 @@ def load_results(paths: Iterable[str | os.PathLike]) -> list[dict]:
         if path.suffix == ".jsonl":
             entries = list(read_stream(path).values())
         else:
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = _read_json(path)
             if not isinstance(data, dict) or not isinstance(data.get("results"), list):
                 raise ValueError(f"{path}: not a results file (no 'results' list)")
             entries = data["results"]
@@ -77,11 +77,33 @@ def load_results(paths: Iterable[str | os.PathLike]) -> list[dict]:
     return list(by_key.values())
 
 
+def _read_json(path: Path):
+    """The JSON in ``path``; an empty or non-JSON file is a ``ValueError`` naming it."""
+    text = path.read_text(encoding="utf-8")
+    if not text.strip():
+        raise ValueError(f"{path}: the file is empty (not a results file)")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not JSON ({err}); expected a results file of vsdrake "
+                         "run (.json) or its stream (.jsonl)") from None
+
+
+def unmatched_names(results: Sequence[dict], task_files: Iterable[str | os.PathLike]) -> list:
+    """Names of results that have no task of that name in any of ``task_files``."""
+    names = set()
+    for path in task_files:
+        names |= set(load_tasks(path).names)
+    return sorted({r["name"] for r in results} - names)
+
+
 def add_task_geometry(results: list[dict], task_files: Iterable[str | os.PathLike]) -> int:
     """Fill missing ``task_rotation_deg``/``task_distance_ratio`` from task files (in place).
 
-    Returns the number of results still without geometry (they are left out of the bins).
+    Returns the number of results still without geometry (they are left out of the bins). A
+    result whose name is in none of the task files is reported with a warning.
     """
+    task_files = list(task_files)
     geometry = {}
     for path in task_files:
         suite = load_tasks(path)
@@ -94,6 +116,11 @@ def add_task_geometry(results: list[dict], task_files: Iterable[str | os.PathLik
                 r.update(geometry[r["name"]])
             else:
                 missing += 1
+    unmatched = sorted({r["name"] for r in results} - set(geometry))
+    if unmatched:
+        shown = ", ".join(unmatched[:10]) + (" ..." if len(unmatched) > 10 else "")
+        log.warning("%d result(s) have no task of their name in the --tasks file(s) %s: %s",
+                    len(unmatched), ", ".join(map(str, task_files)), shown)
     return missing
 
 
@@ -267,15 +294,19 @@ def write_report(
     results = load_results(results_files)
     if not results:
         raise ValueError("no results in " + ", ".join(map(str, results_files)))
+    unmatched = []
     if task_files:
         add_task_geometry(results, task_files)
+        unmatched = unmatched_names(results, task_files)
     summary = summarize(results, rotation_bins, distance_bins)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"markdown": out / "report.md", "summary": out / "summary.json"}
-    paths["markdown"].write_text(
-        markdown_report(summary, [str(p) for p in results_files]), encoding="utf-8"
-    )
+    text = markdown_report(summary, [str(p) for p in results_files])
+    if unmatched:
+        text += (f"\nResults with no task of their name in the task file(s) "
+                 f"{', '.join(f'`{p}`' for p in task_files)}: {', '.join(unmatched)}\n")
+    paths["markdown"].write_text(text, encoding="utf-8")
     paths["summary"].write_text(json.dumps(json_safe(summary), indent=1), encoding="utf-8")
     paths["rotation_plot"] = plot_success(
         summary, "by_rotation_deg", out / "success_vs_rotation.png"
