@@ -107,7 +107,10 @@ def test_stream_path():
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")  # the scheduler's HTTP server
 def test_same_results_serial_process_pool_and_dask(tmp_path):
     """workers=1, workers=2 and a Dask LocalCluster give the same numbers, in task order."""
-    distributed = pytest.importorskip("distributed")
+    if os.environ.get("CI"):  # CI installs vsdrake[dask]: a missing extra is a CI failure
+        import distributed
+    else:
+        distributed = pytest.importorskip("distributed")
     suite = random_suite(4, 11)
     r1 = run_suite(suite, SHORT, tmp_path / "w1.json", workers=1)
     r2 = run_suite(suite, SHORT, tmp_path / "w2.json", workers=2)

@@ -46,7 +46,8 @@ def test_bound():
     assert b.allows(1e-300) and b.allows(None) and not b.allows(0.0)
     assert not b.allows(float("nan")) and not b.allows(float("inf"))
     assert Bound(lo=1.0, integer=True).allows(3) and not Bound(lo=1.0, integer=True).allows(0)
-    assert Bound(lo=-0.5, hi=0.5, open_lo=True, open_hi=True).describe() == "a number > -0.5 and < 0.5"
+    b = Bound(lo=-0.5, hi=0.5, open_lo=True, open_hi=True)
+    assert b.describe() == "a number > -0.5 and < 0.5"
 
 
 @pytest.mark.parametrize(

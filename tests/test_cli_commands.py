@@ -1,0 +1,110 @@
+"""Commands and options a user runs that no other test runs: the README's Quick start,
+--policy paper, --depth-mode constant, --on-leave-image continue, vsdrake bench."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from vsdrake.app.cli import main
+from vsdrake.tasks import save_tasks
+from vsdrake.tasks.builtin import builtin_suite
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _one(tmp_path, suite_name: str, task_name: str) -> str:
+    suite = builtin_suite(suite_name)
+    path = tmp_path / f"{task_name}.json"
+    save_tasks(type(suite)(suite.camera, suite.points_O, (suite.task(task_name),)), path)
+    return str(path)
+
+
+def _results(out: Path) -> list[dict]:
+    return json.loads(out.read_text())["results"]
+
+
+def test_quick_start_main_command(tmp_path, monkeypatch):
+    """The README's main command, as written (paths under out/ moved into tmp_path)."""
+    quick = (ROOT / "README.md").read_text().split("## Quick start", 1)[1]
+    block = re.findall(r"```bash\n(.*?)```", quick, re.S)[0]
+    command = next(c.strip() for c in block.split("&&") if c.strip().startswith("vsdrake run"))
+    argv = shlex.split(command)[1:]
+    monkeypatch.chdir(ROOT)
+    argv = [str(tmp_path / a) if a.startswith("out/") else a for a in argv]
+    assert main(argv) == 0
+    out = Path(argv[argv.index("--out") + 1])
+    results = _results(out)
+    assert [r["name"] for r in results] == ["paper_sim1", "paper_sim2"]
+    assert all(r["status"] == "converged" for r in results), [r["message"] for r in results]
+    figures = Path(argv[argv.index("--plots") + 1])
+    for r in results:
+        assert r["plot_files"] and all(Path(f).parent == figures for f in r["plot_files"])
+        assert all(Path(f).read_bytes()[:4] == b"\x89PNG" for f in r["plot_files"])
+
+
+def test_policy_paper_takes_the_papers_rule(tmp_path):
+    """rot_z_180: the largest-margin choice is the 'long' path, the paper's rule the screw."""
+    tasks = _one(tmp_path, "canonical", "rot_z_180")
+    chosen = {}
+    for policy in ("margin", "paper"):
+        out = tmp_path / f"{policy}.json"
+        assert main(["run", "--tasks", tasks, "--out", str(out), "--policy", policy,
+                     "--workers", "0", "--settle-time", "2"]) == 0
+        (r,) = _results(out)
+        assert r["status"] == "converged", r["message"]
+        chosen[policy] = r["plan_variant"]
+    assert chosen == {"margin": "long", "paper": "screw"}
+
+
+def test_depth_mode_constant(tmp_path):
+    """Constant depths (the distance guess times the desired depth ratios) still converge on
+    an orbit, but keep the guess's error, which the plane observer (the default) removes."""
+    tasks = _one(tmp_path, "canonical", "orbit_x_45")
+    res = {}
+    for mode in ("plane", "constant"):
+        out = tmp_path / f"{mode}.json"
+        assert main(["run", "--tasks", tasks, "--out", str(out), "--depth-mode", mode,
+                     "--distance-guess", "2.0", "--workers", "0", "--settle-time", "4"]) == 0
+        (res[mode],) = _results(out)
+        assert res[mode]["depth_mode"] == mode and res[mode]["status"] == "converged"
+    assert res["plane"]["final_depth_estimate_error"] < 1e-2
+    assert res["constant"]["final_depth_estimate_error"] > 0.5
+    assert res["constant"]["max_tracking_error"] > 2 * res["plane"]["max_tracking_error"]
+
+
+def test_on_leave_image_continue(tmp_path):
+    """A classical run that loses the image: stopped there by default, run on (and flagged
+    left_image) with --on-leave-image continue."""
+    tasks = _one(tmp_path, "roll", "roll_180")
+    res = {}
+    for policy in ("stop", "continue"):
+        out = tmp_path / f"{policy}.json"
+        main(["run", "--tasks", tasks, "--out", str(out), "--method", "classical",
+              "--gain", "20", "--max-linear-speed", "1000", "--max-angular-speed", "1000",
+              "--on-leave-image", policy, "--workers", "0", "--settle-time", "2"])
+        (res[policy],) = _results(out)
+    assert res["stop"]["status"] == "target_lost" and "left the" in res["stop"]["message"]
+    assert res["continue"]["left_image"] is True and "left the" not in res["continue"]["message"]
+    assert res["continue"]["sim_time_s"] > res["stop"]["sim_time_s"]
+
+
+def test_bench_command(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--out", str(out), "--repeats", "1", "--sim-time", "0.4",
+                 "--samples", "20"]) == 0
+    result = json.loads(out.read_text())
+    keys = [k for k, v in result.items() if isinstance(v, dict) and "drake_us_per_step" in v]
+    assert sorted(keys) == sorted(f"{m}_{p}" for m in ("planned", "classical")
+                                  for p in ("python_kinematics", "cxx_kinematics"))
+    for k in keys:
+        r = result[k]
+        assert r["drake_us_per_step"] > 0 and r["numpy_us_per_step"] > 0
+        assert r["ratio_drake_over_numpy"] == pytest.approx(
+            r["drake_us_per_step"] / r["numpy_us_per_step"], rel=1.0)  # medians of ratios
+    assert result["planner_ms_per_plan"]["samples"] == 20
+    assert f"wrote {out}" in capsys.readouterr().out
