@@ -161,3 +161,19 @@ def test_interrupted_run_exits_130(tmp_path, monkeypatch, capsys, one_task):
     monkeypatch.setattr(batch, "run_suite", interrupted)
     assert main(["run", "--tasks", str(one_task), "--out", str(tmp_path / "r.json")]) == 130
     assert "--resume" in capsys.readouterr().err
+
+
+def test_cli_refuses_a_second_writer_and_keeps_earlier_results(tmp_path, capsys, one_task):
+    import fcntl
+
+    out = tmp_path / "r.json"
+    stream = tmp_path / "r.jsonl"
+    stream.write_text('{"name": "roll_090", "status": "converged"}\n')
+    with stream.open("a") as held:
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        assert main(["run", "--tasks", str(one_task), "--out", str(out), "--resume"]) == 2
+        assert "another vsdrake run is writing" in capsys.readouterr().err
+    assert main(["run", "--tasks", str(one_task), "--out", str(out)]) == 2  # no --resume
+    assert "--overwrite" in capsys.readouterr().err
+    assert stream.read_text() == '{"name": "roll_090", "status": "converged"}\n'
+    assert not out.exists()

@@ -94,3 +94,20 @@ def test_cli_piped_quiet_and_verbose(tmp_path):
     verbose = _run(tmp_path, before=["-v"], after=["--overwrite"])
     assert verbose.returncode == 0, verbose.stderr
     assert (verbose.stdout + verbose.stderr).count("roll_090: converged") == 1
+
+
+def warning_task(suite, task, config):
+    import warnings
+
+    warnings.warn("overflow encountered in dot", RuntimeWarning, stacklevel=1)
+    return {"name": task.name, "method": config.method, "status": "converged"}
+
+
+def test_task_warnings_are_logged_with_the_task_name(tmp_path, caplog):
+    from vsdrake.app.batch import run_suite
+    from vsdrake.app.runner import RunConfig
+
+    suite = builtin_suite("roll")
+    run_suite(suite, RunConfig(), tmp_path / "r.json", workers=0, task_fn=warning_task)
+    for name in suite.names:
+        assert f"task {name}: RuntimeWarning: overflow encountered in dot" in caplog.text
