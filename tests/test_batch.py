@@ -358,7 +358,11 @@ def test_cli_run_killed_then_resumed(tmp_path, task_file):
         kids = _children(proc.pid)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-        assert not _wait_gone(kids)  # the workers (and resource tracker) end by themselves
+        left = _wait_gone(kids)
+        for pid in left:  # (only if the test is about to fail: leave no orphans)
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        assert not left, f"{left} outlived their parent"  # workers, resource tracker
     finally:
         proc.kill()
     before = lines(stream_path(out))
