@@ -378,3 +378,31 @@ def test_cli_run_killed_then_resumed(tmp_path, task_file):
     final = json.loads(out.read_text())["results"]
     assert [r["name"] for r in final] == list(load_tasks(task_file).names)
     assert all(r["status"] != "error" for r in final)
+
+
+def test_a_second_run_on_the_same_out_is_refused_while_the_first_runs(tmp_path, task_file):
+    """Two `vsdrake run` with the same --out: the second exits 2 at once, the first finishes
+    with every result (the stream holds exactly its lines, none cut)."""
+    out = tmp_path / "r.json"
+    slow = ("--image-tolerance", "1e-300")  # no early stop: the first run holds the lock longer
+    first = _start_run(task_file, out, *slow)
+    seconds = []
+    try:
+        _wait_for_first_line(first, stream_path(out))
+        seconds = [_start_run(task_file, out, *extra, *slow)
+                   for extra in ((), ("--resume",), ("--overwrite",))]
+        for second in seconds:
+            _, err = second.communicate(timeout=120)
+            assert second.returncode == 2, err
+            assert "another vsdrake run is writing" in err
+        assert first.poll() is None, "the first run ended before the others were refused"
+        _, stderr = first.communicate(timeout=180)
+    finally:
+        for p in (first, *seconds):
+            p.kill()
+    assert first.returncode == 0, stderr
+    streamed = [json.loads(s) for s in lines(stream_path(out))]
+    assert sorted(r["name"] for r in streamed) == sorted(load_tasks(task_file).names)
+    assert json.loads(out.read_text())["results"] == [
+        {r["name"]: r for r in streamed}[n] for n in load_tasks(task_file).names
+    ]

@@ -141,15 +141,24 @@ def test_every_task_errored_exits_1(tmp_path, one_task):
     assert r["status"] == "error" and "overflow" in r["message"]
 
 
-def test_a_plan_error_exits_1(tmp_path):
-    suite = builtin_suite("roll")
-    t = suite.tasks[0]
-    same = type(t)("same_view", t.X_OC_initial, t.X_OC_initial)  # nothing to plan: an error?
-    path = tmp_path / "t.json"
-    save_tasks(type(suite)(suite.camera, suite.points_O, (t, same)), path)
-    code = main(["plan", "--tasks", str(path), "--out", str(tmp_path / "p.json")])
-    plans = json.loads((tmp_path / "p.json").read_text())["plans"]
-    assert code == (1 if any("error" in p for p in plans) else 0)
+def test_a_plan_error_exits_1(tmp_path, monkeypatch, capsys):
+    import vsdrake.app.cli as cli
+
+    real = cli.plan_task
+
+    def failing(suite, task, config, samples):
+        if task.name == "roll_150":
+            raise ValueError("no feasible camera path")
+        return real(suite, task, config, samples)
+
+    monkeypatch.setattr(cli, "plan_task", failing)
+    out = tmp_path / "p.json"
+    assert main(["plan", "--tasks", ROLL, "--out", str(out), "--samples", "5"]) == 1
+    plans = json.loads(out.read_text())["plans"]
+    assert [("error" in p) for p in plans] == [False, True, False, False]
+    assert "roll_150: error -" in capsys.readouterr().out
+    monkeypatch.setattr(cli, "plan_task", real)
+    assert main(["plan", "--tasks", ROLL, "--out", str(out), "--samples", "5"]) == 0
 
 
 def test_interrupted_run_exits_130(tmp_path, monkeypatch, capsys, one_task):

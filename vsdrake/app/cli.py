@@ -140,6 +140,9 @@ def cmd_run(args) -> int:
     from vsdrake.app.progress import Progress, summary_lines
     from vsdrake.app.stream import stream_path
 
+    if args.resume and args.overwrite:
+        raise ValueError("--resume and --overwrite exclude each other (keep or drop the "
+                         "results in the stream?)")
     check_run_outputs(args)
     suite = load_tasks(args.tasks)
     config = config_from_args(args, args.method)
@@ -309,7 +312,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format=LOG_FORMAT)
-    logging.getLogger("vsdrake").setLevel(logging.INFO if args.verbose else logging.WARNING)
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _interrupt_on_sigterm) if in_main else None
     try:

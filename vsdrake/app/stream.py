@@ -92,13 +92,23 @@ def read_stream(path: str | os.PathLike) -> dict[str, dict]:
     return found
 
 
+def _plain(x):
+    """JSON values of ``x`` (:func:`json_safe`); anything else (a Path, an enum) as ``str``."""
+    x = json_safe(x)
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_plain(v) for v in x]
+    return x if x is None or isinstance(x, bool | int | float | str) else str(x)
+
+
 def run_settings(config) -> dict:
     """Every setting of ``config`` (a :class:`~vsdrake.app.runner.RunConfig`) that can change a
     result, as plain JSON values: ``dataclasses.asdict`` without :data:`OUTPUT_FIELDS`."""
     settings = dataclasses.asdict(config)
     for key in OUTPUT_FIELDS:
         settings.pop(key, None)
-    return json_safe(settings)
+    return _plain(settings)
 
 
 def task_content(suite: TaskSuite, task: Task) -> dict:
