@@ -33,7 +33,7 @@ def format_duration(seconds: float | None) -> str:
 
 def format_status_counts(counts: Counter | dict) -> str:
     """``"3 converged, 1 error"`` (statuses in order of first appearance)."""
-    return ", ".join(f"{n} {status}" for status, n in counts.items() if n) or "none"
+    return ", ".join(f"{n} {status}" for status, n in counts.items() if n) or "no result yet"
 
 
 class Progress:
