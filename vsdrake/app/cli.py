@@ -24,7 +24,7 @@ from vsdrake.app.options import (
     EXIT_TASK_FAILED,
     validate_numeric_options,
 )
-from vsdrake.app.paths import check_output_dir, check_output_file
+from vsdrake.app.paths import check_output_dir, check_output_file, task_output_path
 from vsdrake.app.runner import METHODS, PLANTS, RunConfig, plan_task
 from vsdrake.app.workers import LOG_FORMAT
 from vsdrake.jsonio import write_json
@@ -99,6 +99,9 @@ def cmd_plan(args) -> int:
         check_output_dir(args.figures, "--figures")
     suite = load_tasks(args.tasks)
     config = config_from_args(args)
+    if args.figures:  # the figures are named after the tasks
+        for name in suite.names:
+            task_output_path(args.figures, f"{name}_plan.png")
     plans = []
     for task in suite.tasks:
         try:

@@ -232,6 +232,7 @@ def _write_outputs(task: Task, config: RunConfig, record, replay, result: dict) 
     def save_plots():
         from vsdrake.plots.figure_sets import save_run_figures
 
+        task_output_path(config.plots, f"{task.name}_{config.method}.png")  # names them so
         result["plot_files"] = [str(p) for p in save_run_figures(record, config.plots)]
 
     errors = []
