@@ -75,8 +75,10 @@ def lines(path: Path) -> list[str]:
     return path.read_text().splitlines() if path.exists() else []
 
 
-def assert_same_results(a: list[dict], b: list[dict], rtol: float = 1e-12) -> None:
-    """Same tasks in the same order, same keys, numbers equal to ``rtol`` (not wall time)."""
+def assert_same_results(
+    a: list[dict], b: list[dict], rtol: float = 1e-12, ignore: tuple = ("wall_time_s",)
+) -> None:
+    """Same tasks in the same order, same keys, numbers equal to ``rtol`` (not ``ignore``)."""
     assert [r["name"] for r in a] == [r["name"] for r in b]
 
     def same(x, y, key):
@@ -92,7 +94,7 @@ def assert_same_results(a: list[dict], b: list[dict], rtol: float = 1e-12) -> No
 
     for ra, rb in zip(a, b, strict=True):
         assert ra.keys() == rb.keys(), ra["name"]
-        for key in ra.keys() - {"wall_time_s"}:
+        for key in ra.keys() - set(ignore):
             same(ra[key], rb[key], f"{ra['name']}.{key}")
 
 
@@ -105,7 +107,10 @@ def test_stream_path():
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")  # the scheduler's HTTP server
 def test_same_results_serial_process_pool_and_dask(tmp_path):
     """workers=1, workers=2 and a Dask LocalCluster give the same numbers, in task order."""
-    distributed = pytest.importorskip("distributed")
+    if os.environ.get("CI"):  # CI installs vsdrake[dask]: a missing extra is a CI failure
+        import distributed
+    else:
+        distributed = pytest.importorskip("distributed")
     suite = random_suite(4, 11)
     r1 = run_suite(suite, SHORT, tmp_path / "w1.json", workers=1)
     r2 = run_suite(suite, SHORT, tmp_path / "w2.json", workers=2)
@@ -158,9 +163,10 @@ def test_a_killed_worker_is_replaced_and_its_tasks_resubmitted(tmp_path):
     results = run_suite(suite, RunConfig(), tmp_path / "r.json", workers=2, task_fn=fake_task)
     assert marker.exists()
     assert [r["status"] for r in results] == ["converged"] * 6
-    assert_same_results(
+    assert_same_results(  # the suites differ in t2's extra, so in t2's fingerprint
         results,
         run_suite(fake_suite(6), RunConfig(), tmp_path / "s.json", workers=0, task_fn=fake_task),
+        ignore=("wall_time_s", "fingerprint"),
     )
 
 
@@ -196,17 +202,20 @@ def test_resume_runs_only_what_is_missing(tmp_path):
     assert CALLS == []
 
 
-def test_resume_keeps_task_errors_and_refuses_another_method(tmp_path):
+def test_resume_keeps_task_errors_and_reruns_another_method(tmp_path):
     suite = fake_suite(2, t0={"raise": True})
     out = tmp_path / "r.json"
     first = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task)
     CALLS.clear()
     assert run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task, resume=True) == first
     assert CALLS == []
-    with pytest.raises(ValueError, match="holds 'planned' results"):
-        run_suite(suite, RunConfig(method="classical"), out, workers=0, resume=True)
-    # without --resume the stream starts afresh
-    run_suite(fake_suite(2), RunConfig(), out, workers=0, task_fn=fake_task)
+    plans = []
+    classical = run_suite(suite, RunConfig(method="classical"), out, workers=0,
+                          task_fn=fake_task, resume=True, on_start=lambda n, p: plans.append(p))
+    assert CALLS == ["t0", "t1"] and [r["method"] for r in classical] == ["classical"] * 2
+    assert set(plans[0].rerun.values()) == {"settings differ: method"}
+    # --overwrite starts the stream afresh
+    run_suite(fake_suite(2), RunConfig(), out, workers=0, task_fn=fake_task, overwrite=True)
     assert [json.loads(s)["status"] for s in lines(stream_path(out))] == ["converged"] * 2
 
 
@@ -291,6 +300,56 @@ def test_cli_run_survives_a_killed_worker(tmp_path, task_file):
     assert all(r["status"] != "error" for r in final), [r["message"] for r in final]
 
 
+def _alive(pid: int) -> bool:
+    """Running (a zombie waiting for a reaper counts as gone)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+def _wait_gone(pids: list[int], timeout: float = 30.0) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and any(map(_alive, pids)):
+        time.sleep(0.05)
+    return [p for p in pids if _alive(p)]
+
+
+def _workers_of(proc: subprocess.Popen, n: int = 2) -> list[int]:
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        workers = [p for p in _children(proc.pid) if _is_pool_worker(p)]
+        if len(workers) >= n:
+            return workers
+        time.sleep(0.02)
+    pytest.fail("no pool workers found")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_workers_exit_when_the_main_process_dies(tmp_path, task_file, sig):
+    """kill -9 (or SIGTERM) of `vsdrake run`: its worker processes do not run on."""
+    out = tmp_path / "r.json"
+    proc = _start_run(task_file, out)
+    workers: list[int] = []
+    try:
+        _wait_for_first_line(proc, stream_path(out))
+        workers = _workers_of(proc)
+        os.kill(proc.pid, sig)
+        rc = proc.wait(timeout=60)
+        left = _wait_gone(workers)
+    finally:
+        proc.kill()
+        for pid in workers:  # if the test fails: no orphans left behind
+            if _alive(pid):
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
+    assert not left, f"worker processes {left} outlived their parent"
+    if sig == signal.SIGTERM:
+        assert rc == 130 and "interrupted" in proc.stderr.read()
+    assert 1 <= len(lines(stream_path(out))) < 10  # the finished results are kept
+
+
 def test_cli_run_killed_then_resumed(tmp_path, task_file):
     out = tmp_path / "r.json"
     proc = _start_run(task_file, out)
@@ -299,9 +358,11 @@ def test_cli_run_killed_then_resumed(tmp_path, task_file):
         kids = _children(proc.pid)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-        for pid in kids:  # the orphaned pool workers (and resource tracker) of the killed run
+        left = _wait_gone(kids)
+        for pid in left:  # (only if the test is about to fail: leave no orphans)
             with contextlib.suppress(OSError):
                 os.kill(pid, signal.SIGKILL)
+        assert not left, f"{left} outlived their parent"  # workers, resource tracker
     finally:
         proc.kill()
     before = lines(stream_path(out))
@@ -310,9 +371,38 @@ def test_cli_run_killed_then_resumed(tmp_path, task_file):
     stdout, stderr = resumed.communicate(timeout=180)
     assert resumed.returncode == 0, stderr
     done_before = {json.loads(s)["name"] for s in before if s.endswith("}")}
+    assert f"resume: reusing {len(done_before)} result(s)" in stderr
     after = lines(stream_path(out))
     assert after[: len(before)] == before
     assert len(after) == len(before) + 10 - len(done_before)  # only the missing ones ran
     final = json.loads(out.read_text())["results"]
     assert [r["name"] for r in final] == list(load_tasks(task_file).names)
     assert all(r["status"] != "error" for r in final)
+
+
+def test_a_second_run_on_the_same_out_is_refused_while_the_first_runs(tmp_path, task_file):
+    """Two `vsdrake run` with the same --out: the second exits 2 at once, the first finishes
+    with every result (the stream holds exactly its lines, none cut)."""
+    out = tmp_path / "r.json"
+    slow = ("--image-tolerance", "1e-300")  # no early stop: the first run holds the lock longer
+    first = _start_run(task_file, out, *slow)
+    seconds = []
+    try:
+        _wait_for_first_line(first, stream_path(out))
+        seconds = [_start_run(task_file, out, *extra, *slow)
+                   for extra in ((), ("--resume",), ("--overwrite",))]
+        for second in seconds:
+            _, err = second.communicate(timeout=120)
+            assert second.returncode == 2, err
+            assert "another vsdrake run is writing" in err
+        assert first.poll() is None, "the first run ended before the others were refused"
+        _, stderr = first.communicate(timeout=180)
+    finally:
+        for p in (first, *seconds):
+            p.kill()
+    assert first.returncode == 0, stderr
+    streamed = [json.loads(s) for s in lines(stream_path(out))]
+    assert sorted(r["name"] for r in streamed) == sorted(load_tasks(task_file).names)
+    assert json.loads(out.read_text())["results"] == [
+        {r["name"]: r for r in streamed}[n] for n in load_tasks(task_file).names
+    ]
