@@ -54,7 +54,7 @@ def test_resume_reruns_a_task_whose_poses_changed_under_the_same_name(tmp_path):
     out = tmp_path / "r.json"
     _run(suite, RunConfig(), out)
     t1 = suite.tasks[1]
-    moved = Task(t1.name, t1.X_OC_initial, suite.tasks[2].X_OC_desired, extra=t1.extra)
+    moved = Task(t1.name, t1.X_OC_initial, suite.tasks[2].X_OC_desired, meta=t1.meta)
     changed = dataclasses.replace(suite, tasks=(suite.tasks[0], moved, suite.tasks[2]))
     plans = []
     CALLS.clear()

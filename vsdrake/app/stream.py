@@ -3,7 +3,7 @@
 Every result line carries what produced it:
 
 ``fingerprint``
-    :func:`fingerprint` of the task's content (poses, camera, target, extras) and of the run
+    :func:`fingerprint` of the task's content (poses, camera, target) and of the run
     settings :func:`run_settings`;
 ``settings``
     :func:`run_settings` itself (``dataclasses.asdict`` of the :class:`RunConfig`, so a new
@@ -112,8 +112,8 @@ def run_settings(config) -> dict:
 
 
 def task_content(suite: TaskSuite, task: Task) -> dict:
-    """What defines a task besides its name: poses, auxiliary offset, ``X_WO``, its camera,
-    the target points and the task's extra keys (the suite's free-form ``meta`` is not)."""
+    """What defines a task besides its name: poses, auxiliary offset, ``X_WO``, its camera and
+    the target points (the free-form ``meta`` of the task and of the suite is not)."""
     from vsdrake.tasks.files import dump_tasks
 
     one = dump_tasks(dataclasses.replace(suite, tasks=(task,), meta={}))
