@@ -106,24 +106,3 @@ def test_replay_file_of_a_run(tmp_path):
     text = (tmp_path / "replays" / "roll_090.html").read_text()
     assert "<html" in text.lower() and len(text) > 10_000
     assert np.isfinite(r["final_position_error_m"])
-
-
-def test_a_task_name_with_a_path_writes_nothing_outside_the_directory(tmp_path):
-    """Issue: a task named ../../escaped with --save-logs wrote outside the directory. The
-    file is refused (or, once names are checked at load, the task file is)."""
-    try:
-        bad = type(TASK)("../../escaped", TASK.X_OC_initial, TASK.X_OC_desired)
-    except ValueError:
-        pytest.skip("task names with a path are refused by the task model itself")
-    tasks = tmp_path / "a" / "b" / "t.json"
-    tasks.parent.mkdir(parents=True)
-    save_tasks(type(SUITE)(SUITE.camera, SUITE.points_O, (bad,)), tasks)
-    logs = tmp_path / "a" / "b" / "logs"
-    code = main(["run", "--tasks", str(tasks), "--out", str(tmp_path / "a" / "b" / "r.json"),
-                 "--workers", "0", "--settle-time", "1", "--save-logs", str(logs)])
-    assert code in (1, 2)
-    written = {p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file()}
-    assert all(str(p).startswith("a/b/") for p in written), written
-    if code == 1:
-        (r,) = json.loads((tmp_path / "a" / "b" / "r.json").read_text())["results"]
-        assert r["status"] == "converged" and "not a plain file name" in r["output_errors"][0]

@@ -84,10 +84,13 @@ def replay_path(template: str | Path, task_name: str) -> Path:
     (no ``{name}``) ``_<task_name>`` inserted before the suffix (``run.html`` ->
     ``run_arm_roll_180.html``). Always per task: the batch runner hands :func:`run_task` a
     one-task copy of the suite, so the suite size is unknown here."""
-    from vsdrake.app.paths import task_output_path
+    from vsdrake.app.paths import OutputPathError, task_output_path
 
     text = str(template)
-    name = check_name(task_name, "task name")  # a safe name adds no directory level
+    try:
+        name = check_name(task_name, "task name")  # a safe name adds no directory level
+    except ValueError as err:
+        raise OutputPathError(f"--meshcat {template}: {err}") from err
     if "{name}" in text:
         head, tail = Path(text).parent, Path(text).name
         if "{name}" in str(head):
