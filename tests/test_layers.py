@@ -17,6 +17,7 @@ LAYERS = (
     "diagrams",
     "vsdrake.systems",
     "vsdrake.tasks",
+    "vsdrake.optim",
     "vsdrake.math",
     "vsdrake.base",  # vsdrake/__init__.py, conventions.py, jsonio.py
 )

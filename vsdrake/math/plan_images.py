@@ -24,6 +24,8 @@ def plan_from_images(
     image_bounds: np.ndarray | None = None,
     limits: PlanLimits | None = None,
     policy: str = "margin",
+    optimizer=None,
+    safety_margin: float | None = None,
     tol_pure_rotation: float = 1e-6,
     max_normal_angle_deg: float = 5.0,
 ) -> tuple[ImagePlan, HomographyDecomposition]:
@@ -35,7 +37,12 @@ def plan_from_images(
     p_initial, p_desired, p_auxiliary : (N, 2) images of the planar target.
     image_bounds : (2, 2) image bounds, or None to skip the image-margin preference.
     limits : velocity bounds and timing (:class:`~vsdrake.math.planning.PlanLimits`).
-    policy : candidate choice, ``"margin"`` or ``"paper"`` (see ``plan_image_trajectory``).
+    policy : candidate choice (:data:`~vsdrake.math.planning.POLICIES`, see
+        ``plan_image_trajectory``).
+    optimizer : optional path optimiser ``problem -> OptimizerResult`` (dependency injection;
+        :func:`vsdrake.optim.drake_path_optimizer`), run when no analytic candidate keeps
+        ``safety_margin`` (fraction of the image half-size; default
+        :data:`~vsdrake.math.planning.DEFAULT_SAFETY_MARGIN`).
     tol_pure_rotation, max_normal_angle_deg : homography decomposition tolerances.
 
     Returns
@@ -68,6 +75,8 @@ def plan_from_images(
         image_bounds=image_bounds,
         limits=limits,
         policy=policy,
+        optimizer=optimizer,
+        **({} if safety_margin is None else {"safety_margin": safety_margin}),
     )
     if dec.warnings:
         from dataclasses import replace

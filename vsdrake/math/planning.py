@@ -17,15 +17,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .paths import (
-    PATH_FAMILIES,
-    PathSpec,
-    cross3,
-    evaluate_path,
-    make_path,
-    path_rotations,
-)
+from .optimized_path import OPTIMIZED, Optimizer, SplinePath
+from .path_fallback import optimize_visible_path
+from .paths import PATH_FAMILIES, PathSpec, cross3, make_path
 from .projection import bounds_margin
+from .reference_images import path_samples, reference_features
 from .se3 import axis_angle_from_rotation, skew
 from .timelaw import QUINTIC_PEAK_RATE, normalized_time, quintic, quintic_rate
 
@@ -39,7 +35,15 @@ __all__ = [
     "plan_image_trajectory",
     "reference_features",
     "paper_preferred_family",
+    "POLICIES",
+    "DEFAULT_SAFETY_MARGIN",
 ]
+
+#: Candidate choice: ``margin``/``paper`` (analytic, optimised fallback), ``analytic`` (never
+#: optimise), ``optimized`` (always optimise, warm-started from the best analytic candidate).
+POLICIES = ("margin", "paper", "analytic", "optimized")
+#: Default safety margin, as a fraction of the image half-size (the smaller axis).
+DEFAULT_SAFETY_MARGIN = 0.02
 
 
 class PlanningError(ValueError):
@@ -121,15 +125,20 @@ class ImagePlan:
     image_bounds: np.ndarray | None
     m_initial: np.ndarray  # (N, 3) normalised rays of the initial image
     n_i: np.ndarray
-    path: PathSpec
+    path: PathSpec | SplinePath
     duration_s: float
     variant: str
     reason: str
     warnings: tuple[str, ...] = ()
     candidates: tuple[CandidateReport, ...] = field(default=())
+    #: the optimiser's report when it ran (solver, status, evaluations, time_s, margins).
+    optimizer: dict | None = None
 
     def __post_init__(self):
         path = self.path
+        if isinstance(path, SplinePath):
+            object.__setattr__(self, "_fast", None)
+            return
         U = skew(path.u)
         object.__setattr__(
             self,
@@ -160,6 +169,11 @@ class ImagePlan:
         tau = min(max(float(tau), 0.0), 1.0)
         s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
         sdot = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        if f is None:  # optimised spline path
+            p, dp, R_d, w = path.evaluate(np.array([s]))
+            x, dx, _ = reference_features(self.K, self.m_initial, self.n_i, w, R_d, p, dp)
+            return Reference(x[0].ravel(), dx[0].ravel() * sdot, R_d[0], p[0],
+                             path.quaternions(np.array([s]))[0])
         phi = s * path.theta
         c, sn = np.cos(phi), np.sin(phi)
         if path.linear:
@@ -193,50 +207,10 @@ class ImagePlan:
             sdot = quintic_rate(tau) / self.duration_s
         else:
             sdot = np.zeros_like(tau)
-        p, dp = evaluate_path(self.path, s)
-        R_d = path_rotations(self.path, s)
-        x, dx, zr = reference_features(self.K, self.m_initial, self.n_i, self.path.w, R_d, p, dp)
+        p, dp, R_d, w = path_samples(self.path, s)
+        x, dx, zr = reference_features(self.K, self.m_initial, self.n_i, w, R_d, p, dp)
         t = tau * self.duration_s if t is None else t
         return PlanSamples(t, s, x, dx * sdot[:, None, None], R_d, p, zr)
-
-
-def reference_features(K, m_initial, n_i, w, R_d, p, dp):
-    """Reference image points along a path and their derivative in ``s``.
-
-    ``q_j = H_d m_j = R_d^T m_j - (R_d^T p) c_j`` with ``c_j = n_i^T m_j``, and, because
-    ``R_d = Rot(u, s theta)`` commutes with ``[u]``, ``dq_j/ds = -w x q_j - (R_d^T dp) c_j``
-    with ``w = theta u``. Only 2D products over the stacked samples (cheap for many samples).
-
-    Parameters
-    ----------
-    K : (3, 3) intrinsics; m_initial : (N, 3) initial rays; n_i : (3,) plane normal in F_i.
-    w : (3,) or (S, 3) rotation per unit ``s``, ``theta u`` [rad].
-    R_d : (S, 3, 3) from :func:`path_rotations`; p, dp : (S, 3) from :func:`evaluate_path`.
-
-    Returns
-    -------
-    x_d : (S, N, 2) reference image points.
-    dx_d_ds : (S, N, 2) their derivative with respect to ``s``.
-    depth_ratio : (S, N) ``Z_j^d / d_i`` (positive when the point is in front of the camera).
-    """
-    c = m_initial @ n_i  # (N,)
-    w = np.broadcast_to(np.asarray(w, dtype=float), (R_d.shape[0], 3))
-    q, Rdp = [], []
-    for i in range(3):  # component i of R_d^T (m_j - p c_j): contiguous (S, N) arrays
-        Ri = R_d[:, :, i]
-        q.append(Ri @ m_initial.T - np.einsum("sk,sk->s", Ri, p)[:, None] * c)
-        Rdp.append(np.einsum("sk,sk->s", Ri, dp)[:, None])
-    q0, q1, q2 = q
-    w0, w1, w2 = w[:, 0:1], w[:, 1:2], w[:, 2:3]
-    dq0 = -(w1 * q2 - w2 * q1) - Rdp[0] * c
-    dq1 = -(w2 * q0 - w0 * q2) - Rdp[1] * c
-    dq2 = -(w0 * q1 - w1 * q0) - Rdp[2] * c
-    iz = 1.0 / q2
-    mx, my = q0 * iz, q1 * iz
-    dmx, dmy = (dq0 - mx * dq2) * iz, (dq1 - my * dq2) * iz
-    x_d = np.stack([K[0, 0] * mx + K[0, 1] * my + K[0, 2], K[1, 1] * my + K[1, 2]], axis=-1)
-    dx = np.stack([K[0, 0] * dmx + K[0, 1] * dmy, K[1, 1] * dmy], axis=-1)
-    return x_d, dx, q2 / c
 
 
 def paper_preferred_family(path_screw: PathSpec, n_i: np.ndarray, R_fi: np.ndarray) -> str:
@@ -256,11 +230,8 @@ def paper_preferred_family(path_screw: PathSpec, n_i: np.ndarray, R_fi: np.ndarr
 def _assess(K, bounds, m_i, n_i, specs, s_grid):
     """Check every candidate on the grid at once (one stacked evaluation)."""
     S = s_grid.size
-    evals = [evaluate_path(sp, s_grid) for sp in specs]
-    p = np.concatenate([e[0] for e in evals])
-    dp = np.concatenate([e[1] for e in evals])
-    R_d = np.concatenate([path_rotations(sp, s_grid) for sp in specs])
-    w = np.repeat(np.stack([sp.w for sp in specs]), S, axis=0)
+    evals = [path_samples(sp, s_grid) for sp in specs]
+    p, dp, R_d, w = (np.concatenate([e[k] for e in evals]) for k in range(4))
     with np.errstate(divide="ignore", invalid="ignore"):  # infeasible candidates may hit Z = 0
         x, _, zr = reference_features(K, m_i, n_i, w, R_d, p, dp)
     C = len(specs)
@@ -285,11 +256,16 @@ def _assess(K, bounds, m_i, n_i, specs, s_grid):
     return reports, [e[1] for e in evals]
 
 
-def _duration(spec: PathSpec, dp_grid, tau_grid, limits: PlanLimits) -> float:
+def _duration(spec, dp_grid, tau_grid, limits: PlanLimits, w_grid=None) -> float:
+    """Duration from the velocity bounds; ``w_grid`` (S, 3) the rotation rate per unit ``s``
+    on ``tau_grid`` when it is not the constant ``theta u`` (optimised paths)."""
     if limits.duration_s is not None:
         return float(limits.duration_s)
     frac = limits.speed_fraction
     t_ang = QUINTIC_PEAK_RATE * spec.theta / (frac * limits.max_angular_speed_radps)
+    if w_grid is not None:
+        ang = np.linalg.norm(w_grid, axis=1) * quintic_rate(tau_grid)
+        t_ang = float(np.max(ang)) / (frac * limits.max_angular_speed_radps)
     lin = np.linalg.norm(dp_grid, axis=1) * quintic_rate(tau_grid)
     t_lin = limits.distance_guess_m * float(np.max(lin)) / (frac * limits.max_linear_speed_mps)
     if spec.theta == 0.0 and not np.any(spec.tau):
@@ -309,6 +285,8 @@ def plan_image_trajectory(
     families: tuple[str, ...] = PATH_FAMILIES,
     policy: str = "margin",
     grid_size: int = 61,
+    optimizer: Optimizer | None = None,
+    safety_margin: float = DEFAULT_SAFETY_MARGIN,
 ) -> ImagePlan:
     """Plan the reference image trajectory of a positioning task.
 
@@ -322,10 +300,18 @@ def plan_image_trajectory(
     image_bounds : (2, 2) ``[[u_min, u_max], [v_min, v_max]]`` or ``None`` (no image check).
     limits : velocity bounds and timing; defaults to :class:`PlanLimits()`.
     families : candidate path families to consider.
-    policy : ``"margin"`` picks the feasible candidate with the largest image margin;
-        ``"paper"`` takes the paper's rule when feasible and inside the image, else falls back
-        to ``"margin"``.
+    policy : one of :data:`POLICIES`. ``"margin"`` picks the feasible candidate with the
+        largest image margin; ``"paper"`` takes the paper's rule when feasible and inside the
+        image, else falls back to ``"margin"``; with both, when the chosen candidate keeps less
+        than the safety margin and an ``optimizer`` is given, an optimised path is planned
+        (warm-started from the best candidates) and taken if it passes the same checks with
+        a larger margin. ``"analytic"`` never optimises; ``"optimized"`` always does (and
+        needs an ``optimizer``).
     grid_size : number of path samples on which candidates are checked.
+    optimizer : ``problem -> OptimizerResult`` solving a
+        :class:`~vsdrake.math.optimized_path.PathProblem` (e.g.
+        :func:`vsdrake.optim.drake_path_optimizer`); None: analytic candidates only.
+    safety_margin : required image margin as a fraction of the image half-size (smaller axis).
 
     Returns
     -------
@@ -337,8 +323,12 @@ def plan_image_trajectory(
         When every candidate puts a point behind the camera or crosses the target plane.
     """
     limits = limits or PlanLimits()
-    if policy not in ("margin", "paper"):
-        raise ValueError(f"policy must be 'margin' or 'paper', got {policy!r}")
+    if policy not in POLICIES:
+        raise ValueError(f"policy must be one of {POLICIES}, got {policy!r}")
+    if policy == "optimized" and optimizer is None:
+        raise ValueError("policy 'optimized' needs an optimizer (see vsdrake.optim)")
+    if not 0.0 <= safety_margin < 1.0:
+        raise ValueError(f"safety_margin must be in [0, 1), got {safety_margin}")
     K = np.asarray(K, dtype=float)
     m_i = np.asarray(m_initial, dtype=float)
     n_i = np.asarray(n_i, dtype=float)
@@ -368,20 +358,51 @@ def plan_image_trajectory(
         if paper in names and reports[feasible[names.index(paper)]].image_margin >= 0.0:
             best, why = feasible[names.index(paper)], "the paper's rule"
     chosen = reports[best]
-    warnings = []
-    if bounds is not None and chosen.image_margin < 0.0:
-        warnings.append(
-            f"no candidate keeps every point inside the image bounds "
-            f"(best margin {chosen.image_margin:.3g} image units, path {chosen.family})"
-        )
     rejected = [f"{r.family} ({r.rejected_because})" for r in reports if not r.feasible]
     reason = (
         f"{why} ({chosen.image_margin:.3g} image units) among {len(feasible)} feasible "
         f"candidates; the paper's rule gives '{paper}'"
         + (f"; rejected: {', '.join(rejected)}" if rejected else "")
     )
-    spec = specs[best]
-    duration = _duration(spec, dps[best], tau_grid, limits)
+    spec, w_grid, dp_grid, opt_info = specs[best], None, dps[best], None
+    reports = list(reports)
+    if bounds is not None and optimizer is not None and policy != "analytic":
+        margin_units = safety_margin * 0.5 * float(np.min(bounds[:, 1] - bounds[:, 0]))
+        if policy == "optimized" or chosen.image_margin < margin_units:
+            order = sorted(feasible, key=lambda k: -reports[k].image_margin)
+            out = optimize_visible_path(K, bounds, m_i, n_i, [specs[k] for k in order],
+                                        margin_units, optimizer)
+            opt_info = out.info
+            ok = out.path is not None
+            reports.append(CandidateReport(
+                OPTIMIZED, ok, out.image_margin, out.min_depth_ratio,
+                out.min_plane_distance_ratio, "" if ok else "optimisation failed the checks"))
+            cause = ("policy 'optimized'" if policy == "optimized" else
+                     f"no analytic candidate keeps the safety margin ({margin_units:.3g} image "
+                     f"units; best '{chosen.family}' {chosen.image_margin:.3g})")
+            if ok and (policy == "optimized" or out.image_margin > chosen.image_margin):
+                spec, chosen = out.path, reports[-1]
+                p, dp_grid, _, w_grid = path_samples(spec, s_grid)
+                reason = (
+                    f"optimised path: {cause}; {opt_info['solver']} {opt_info['status']}, "
+                    f"{opt_info['evaluations']} evaluations, {1e3 * opt_info['time_s']:.0f} ms, "
+                    f"warm start '{opt_info['warm_start']}', margin {out.image_margin:.3g}; "
+                    + reason
+                )
+            else:
+                reason += f"; optimiser tried ({cause}) and did not improve the margin"
+    warnings = []
+    if bounds is not None and chosen.image_margin < 0.0:
+        warnings.append(
+            f"no candidate keeps every point inside the image bounds "
+            f"(best margin {chosen.image_margin:.3g} image units, path {chosen.family})"
+        )
+    if w_grid is not None:  # numerical velocity bounds along the optimised path
+        tau_fine = np.linspace(0.0, 1.0, 401)
+        _, dp_grid, _, w_grid = path_samples(spec, quintic(tau_fine))
+        duration = _duration(spec, dp_grid, tau_fine, limits, w_grid)
+    else:
+        duration = _duration(spec, dp_grid, tau_grid, limits)
     return ImagePlan(
         K=K,
         image_bounds=bounds,
@@ -393,4 +414,5 @@ def plan_image_trajectory(
         reason=reason,
         warnings=tuple(warnings),
         candidates=tuple(reports),
+        optimizer=opt_info,
     )

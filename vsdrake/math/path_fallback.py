@@ -1,0 +1,84 @@
+"""When no analytic candidate keeps the safety margin: optimise a path (numpy side).
+
+:func:`optimize_visible_path` states a :class:`~vsdrake.math.optimized_path.PathProblem` per
+warm start (the feasible analytic candidates, best margin first), hands it to the injected
+optimiser, and checks the result on a grid finer than the one it was solved on, with the
+same tests as the analytic candidates (depth, plane side, image margin).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .optimized_path import Optimizer, PathProblem, SplinePath
+from .paths import PathSpec
+from .projection import bounds_margin
+from .reference_images import path_samples, reference_features
+
+__all__ = ["FallbackOutcome", "optimize_visible_path", "path_check"]
+
+#: Samples (uniform in s) of the check of an optimised path.
+CHECK_SAMPLES = 241
+
+
+@dataclass(frozen=True)
+class FallbackOutcome:
+    """Best optimised path (None if every attempt failed the checks) and what happened."""
+
+    path: SplinePath | None
+    image_margin: float
+    min_depth_ratio: float
+    min_plane_distance_ratio: float
+    info: dict
+
+
+def path_check(K, bounds, m_i, n_i, path, samples: int = CHECK_SAMPLES):
+    """``(image margin, min Z/d_i, min plane distance / d_i)`` of a path on ``samples``."""
+    s = np.linspace(0.0, 1.0, samples)
+    p, dp, R, w = path_samples(path, s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x, _, zr = reference_features(K, m_i, n_i, w, R, p, dp)
+    margin = float(bounds_margin(x, bounds).min()) if bounds is not None else np.inf
+    return margin, float(zr.min()), float((1.0 - p @ n_i).min())
+
+
+def optimize_visible_path(
+    K, bounds, m_i, n_i, warm_specs: list[PathSpec], safety_margin: float,
+    optimizer: Optimizer, *, max_starts: int = 2, problem_options: dict | None = None,
+) -> FallbackOutcome:
+    """Optimise from up to ``max_starts`` warm starts; stop at the first one whose checked
+    margin reaches ``safety_margin``; return the best checked result.
+
+    Parameters
+    ----------
+    K, bounds, m_i, n_i : as for the planner. warm_specs : analytic candidates, best first.
+    safety_margin : required image margin [image units]. optimizer : ``problem -> result``.
+    """
+    best, attempts = None, []
+    for spec in warm_specs[:max_starts]:
+        problem = PathProblem(K, bounds, m_i, n_i, spec, safety_margin, **(problem_options or {}))
+        res = optimizer(problem)
+        path = problem.path_from(res.z)
+        margin, z_min, pl_min = path_check(K, bounds, m_i, n_i, path)
+        ok = bool(np.isfinite(margin) and z_min > 0.0 and pl_min > 0.0)
+        attempt = {
+            "warm_start": spec.family, "solver": res.solver, "status": res.status,
+            "success": res.success, "evaluations": res.evaluations, "time_s": res.time_s,
+            "image_margin": margin, "feasible": ok,
+            "violation": problem.violation(res.z),
+        }
+        attempts.append(attempt)
+        if ok and (best is None or margin > best[1]):
+            best = (path, margin, z_min, pl_min, attempt)
+        if ok and margin >= safety_margin * (1.0 - 1e-6):
+            break
+    info = {"attempts": attempts, "safety_margin": float(safety_margin),
+            "time_s": float(sum(a["time_s"] for a in attempts))}
+    if best is None:
+        return FallbackOutcome(None, -np.inf, -np.inf, -np.inf, info)
+    path, margin, z_min, pl_min, attempt = best
+    info.update({k: attempt[k] for k in ("warm_start", "solver", "status", "success",
+                                         "evaluations", "image_margin")})
+    return FallbackOutcome(path, margin, z_min, pl_min, info)
