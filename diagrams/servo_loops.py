@@ -25,6 +25,7 @@ from vsdrake.math.decomposition import decompose_with_auxiliary
 from vsdrake.math.plan_images import plan_from_images
 from vsdrake.math.planning import ImagePlan, PlanLimits
 from vsdrake.math.servo import ControllerConfig, ServoModel
+from vsdrake.optim import drake_path_optimizer
 from vsdrake.systems.camera import CameraProjection
 from vsdrake.systems.controller import AdaptiveIBVSController
 from vsdrake.systems.planner import ImageTrajectoryPlanner
@@ -87,10 +88,16 @@ def plan_limits_for(config: ControllerConfig, duration_s: float | None = None) -
 
 
 def plan_scenario(
-    scenario: Scenario, config: ControllerConfig, *, duration_s=None, policy: str = "margin"
+    scenario: Scenario, config: ControllerConfig, *, duration_s=None, policy: str = "margin",
+    safety_margin: float | None = None, optimizer="drake",
 ):
     """Plan from what the scenario's camera sees (images, believed K): ``(plan, decomposition)``,
-    timed for the controller's velocity bounds and distance guess."""
+    timed for the controller's velocity bounds and distance guess.
+
+    ``optimizer``: ``"drake"`` (default: :func:`vsdrake.optim.drake_path_optimizer`, run when no
+    analytic candidate keeps ``safety_margin``), a callable, or None (analytic only)."""
+    if isinstance(optimizer, str):
+        optimizer = drake_path_optimizer() if optimizer == "drake" else None
     meas = scenario.measurements
     return plan_from_images(
         meas.K,
@@ -100,6 +107,8 @@ def plan_scenario(
         image_bounds=meas.image_bounds,
         policy=policy,
         limits=plan_limits_for(config, duration_s),
+        optimizer=optimizer,
+        safety_margin=safety_margin,
     )
 
 
@@ -151,6 +160,7 @@ def build_planned_ibvs(
     camera_plant_factory: CameraPlantFactory = make_free_flying_camera,
     duration_s: float | None = None,
     policy: str = "margin",
+    safety_margin: float | None = None,
 ) -> ServoLoop:
     """The planned-IBVS closed loop (paper Sections II-V) for one scenario.
 
@@ -159,7 +169,9 @@ def build_planned_ibvs(
     """
     config = config or ControllerConfig()
     meas = scenario.measurements
-    plan, dec = plan_scenario(scenario, config, duration_s=duration_s, policy=policy)
+    plan, dec = plan_scenario(
+        scenario, config, duration_s=duration_s, policy=policy, safety_margin=safety_margin
+    )
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     planner = builder.AddNamedSystem("planner", ImageTrajectoryPlanner(plan, config.period_s))

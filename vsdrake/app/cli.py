@@ -9,6 +9,7 @@ import sys
 
 from vsdrake.app.runner import METHODS, PLANTS, RunConfig, plan_task
 from vsdrake.jsonio import write_json
+from vsdrake.math.planning import DEFAULT_SAFETY_MARGIN, POLICIES
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
 from vsdrake.sim.simulate import RunOptions
 from vsdrake.tasks import TaskFileError, load_tasks
@@ -33,8 +34,13 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
                         "plane [m]")
     g.add_argument("--duration", type=float, default=None,
                    help="fix the plan duration [s] (default: from the velocity bounds)")
-    g.add_argument("--policy", choices=("margin", "paper"), default="margin",
-                   help="plan candidate choice")
+    g.add_argument("--policy", choices=POLICIES, default="margin",
+                   help="plan candidate choice: margin/paper (analytic candidates, optimised "
+                        "path when none keeps --safety-margin), analytic (never optimise), "
+                        "optimized (always optimise)")
+    g.add_argument("--safety-margin", type=float, default=DEFAULT_SAFETY_MARGIN,
+                   help="image margin, as a fraction of the image half-size, below which the "
+                        "planner optimises a path (default %(default)s)")
     g.add_argument("--noise", type=float, default=0.0, help="image noise std (image units)")
     g.add_argument("--seed", type=int, default=0, help="noise seed")
     g.add_argument("--focal-error", type=float, default=0.0,
@@ -45,6 +51,8 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
     """Build (and validate) a :class:`RunConfig` from parsed arguments."""
     if not args.rate > 0.0:
         raise ValueError(f"--rate must be > 0, got {args.rate}")
+    if not 0.0 <= args.safety_margin < 1.0:
+        raise ValueError(f"--safety-margin must be in [0, 1), got {args.safety_margin}")
     ctrl = ControllerConfig(
         period_s=1.0 / args.rate,
         gain=args.gain,
@@ -70,6 +78,7 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         focal_error=args.focal_error,
         duration_s=args.duration,
         policy=args.policy,
+        safety_margin=args.safety_margin,
         save_logs=getattr(args, "save_logs", None),
         plots=getattr(args, "plots", None),
         meshcat=getattr(args, "meshcat", None),
@@ -144,12 +153,19 @@ def cmd_tasks(args) -> int:
         suite = random_suite(args.n, args.seed, distance_m=(args.distance_min, args.distance_max),
                              cone_deg=args.cone_deg, roll_deg=args.roll_deg,
                              tilt_deg=args.tilt_deg, margin_fraction=args.margin,
-                             max_tries=args.max_tries)
+                             max_tries=args.max_tries, tilt_min_deg=args.tilt_min_deg,
+                             camera=_random_camera(args.camera))
     else:
         suite = builtin_suite(args.name)
     path = save_tasks(suite, args.out)
     print(f"wrote {len(suite)} task(s) to {path}")
     return 0
+
+
+def _random_camera(name: str):
+    from vsdrake.tasks.suites import DEFAULT_CAMERA, PAPER_CAMERA
+
+    return {"default": DEFAULT_CAMERA, "paper": PAPER_CAMERA}[name]
 
 
 def cmd_report(args) -> int:
@@ -243,6 +259,11 @@ def add_tasks_parser(sub) -> None:
                      help="roll about the optical axis up to +-this [deg] (<= 180)")
     rnd.add_argument("--tilt-deg", type=float, default=10.0,
                      help="largest angle of the target centroid off the optical axis [deg]")
+    rnd.add_argument("--tilt-min-deg", type=float, default=0.0,
+                     help="smallest tilt of the target centroid off the optical axis [deg] "
+                          "(e.g. 10 with --tilt-deg 22: target near the border of the view)")
+    rnd.add_argument("--camera", choices=("default", "paper"), default="default",
+                     help="default: 1280x960 px, f = 800 px; paper: f = 10 mm, 10 mm sensor")
     rnd.add_argument("--margin", type=float, default=0.02,
                      help="reject views with a point within this fraction of the image size "
                           "of the border")

@@ -37,7 +37,9 @@ class RunConfig:
     noise_std : image noise std (image units); seed : its seed.
     focal_error : relative error of the believed focal lengths (calibration error).
     duration_s : fixes the plan duration (None: from the velocity bounds).
-    policy : plan candidate choice (``"margin"`` or ``"paper"``).
+    policy : plan candidate choice (:data:`vsdrake.math.planning.POLICIES`).
+    safety_margin : image margin (fraction of the half-size) below which the optimised path
+        is planned (None: the planner's default).
     save_logs : directory for the ``.npz`` records (None: not saved).
     plots : directory for figures (None: none).
     meshcat : HTML file for a 3D replay of each run (Drake ``Meshcat``, see
@@ -54,6 +56,7 @@ class RunConfig:
     focal_error: float = 0.0
     duration_s: float | None = None
     policy: str = "margin"
+    safety_margin: float | None = None
     save_logs: str | None = None
     plots: str | None = None
     meshcat: str | None = None
@@ -103,7 +106,8 @@ def _planned_path_O(
 
     try:
         plan, _ = plan_scenario(scenario_from_task(suite, task), config.controller,
-                                duration_s=config.duration_s, policy=config.policy)
+                                duration_s=config.duration_s, policy=config.policy,
+                                safety_margin=config.safety_margin)
     except ValueError:
         return None
     ref = plan.sample(np.linspace(0.0, plan.duration_s, samples + 2)[1:-1])
@@ -145,7 +149,8 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
     kw = {} if factory is None else {"camera_plant_factory": factory}
     if config.method == "planned":
         return build_planned_ibvs(
-            sc, config.controller, duration_s=config.duration_s, policy=config.policy, **kw
+            sc, config.controller, duration_s=config.duration_s, policy=config.policy,
+            safety_margin=config.safety_margin, **kw
         )
     return build_classical_ibvs(sc, config.controller, **kw)
 
@@ -234,7 +239,8 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
         K_believed=_believed_K(suite.camera_for(task).K, config.focal_error),
     )
     plan, dec = plan_scenario(
-        sc, config.controller, duration_s=config.duration_s, policy=config.policy
+        sc, config.controller, duration_s=config.duration_s, policy=config.policy,
+        safety_margin=config.safety_margin,
     )
     ref = plan.sample(np.linspace(0.0, plan.duration_s, samples))
     return {
@@ -244,6 +250,7 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
         "duration_s": plan.duration_s,
         "warnings": list(plan.warnings),
         "homography_case": dec.case,
+        "optimizer": plan.optimizer,
         "t": ref.t.tolist(),
         "features_desired": ref.features_desired.tolist(),
         "features_desired_dot": ref.features_desired_dot.tolist(),

@@ -187,6 +187,22 @@ class PathProblem:
         self.z_lower = np.concatenate([np.full(3 * self.n_int, -big),
                                        np.full(3 * self.n_int, -MAX_CORRECTION_RAD)])
         self.z_upper = -self.z_lower
+        self.active = np.arange(self.g_lower.size)
+
+    def near_rows(self, z, slack: float) -> np.ndarray:
+        """Constraint rows (indices) violated or within ``slack`` of their bound at ``z``."""
+        g, _ = self.constraints(z)
+        with np.errstate(invalid="ignore"):
+            return np.nonzero((g - self.g_lower < slack) | (self.g_upper - g < slack))[0]
+
+    def set_active(self, rows) -> None:
+        """Restrict the program to constraint rows ``rows`` (constraint generation)."""
+        self.active = np.unique(np.asarray(rows, dtype=int))
+
+    def active_constraints(self, z):
+        """``(g, J)`` of the active rows (see :meth:`set_active`)."""
+        g, J = self.constraints(z)
+        return g[self.active], J[self.active]
 
     # -- set-up -------------------------------------------------------------------------------
     def _end_view(self, R, p):

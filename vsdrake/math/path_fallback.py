@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .optimized_path import Optimizer, PathProblem, SplinePath
+from .optimized_path import Optimizer, OptimizerResult, PathProblem, SplinePath
 from .paths import PathSpec
 from .projection import bounds_margin
 from .reference_images import path_samples, reference_features
@@ -21,6 +21,30 @@ __all__ = ["FallbackOutcome", "optimize_visible_path", "path_check"]
 
 #: Samples (uniform in s) of the check of an optimised path.
 CHECK_SAMPLES = 241
+#: The program asks for this much more than the safety margin (room between its samples).
+INFLATE = 1.15
+#: Constraint generation: rows within this slack (image rows in half-sizes) of their bound at
+#: the warm start, then rows violated or within the second slack at each solution.
+SLACK_START, SLACK_ADD, MAX_ROUNDS = 0.25, 0.02, 5
+
+
+def _solve_by_constraint_generation(problem: PathProblem, optimizer: Optimizer):
+    """Solve with the near-active rows only, add the rows the solution violates (or nearly),
+    re-solve from it; the result is feasible for every row of the problem's grid."""
+    problem.set_active(problem.near_rows(problem.z0, SLACK_START))
+    evaluations, elapsed, rounds = 0, 0.0, 0
+    while True:
+        res = optimizer(problem)
+        evaluations, elapsed = evaluations + res.evaluations, elapsed + res.time_s
+        rounds += 1
+        new = np.setdiff1d(problem.near_rows(res.z, SLACK_ADD), problem.active)
+        if new.size == 0 or rounds >= MAX_ROUNDS:
+            break
+        problem.set_active(np.concatenate([problem.active, new]))
+        problem.z0 = res.z
+    extra = dict(res.extra, rounds=rounds, active_rows=int(problem.active.size),
+                 rows=int(problem.g_lower.size))
+    return OptimizerResult(res.z, res.success, res.solver, res.status, evaluations, elapsed, extra)
 
 
 @dataclass(frozen=True)
@@ -58,15 +82,16 @@ def optimize_visible_path(
     """
     best, attempts = None, []
     for spec in warm_specs[:max_starts]:
-        problem = PathProblem(K, bounds, m_i, n_i, spec, safety_margin, **(problem_options or {}))
-        res = optimizer(problem)
+        problem = PathProblem(K, bounds, m_i, n_i, spec, INFLATE * safety_margin,
+                              **(problem_options or {}))
+        res = _solve_by_constraint_generation(problem, optimizer)
         path = problem.path_from(res.z)
         margin, z_min, pl_min = path_check(K, bounds, m_i, n_i, path)
         ok = bool(np.isfinite(margin) and z_min > 0.0 and pl_min > 0.0)
         attempt = {
             "warm_start": spec.family, "solver": res.solver, "status": res.status,
             "success": res.success, "evaluations": res.evaluations, "time_s": res.time_s,
-            "image_margin": margin, "feasible": ok,
+            "image_margin": margin, "feasible": ok, **res.extra,
             "violation": problem.violation(res.z),
         }
         attempts.append(attempt)

@@ -33,11 +33,14 @@ def _program(problem: PathProblem, counter: list):
     def visibility(zv):
         if zv.dtype == object:
             counter[0] += 1
-            g, J = problem.constraints(ExtractValue(zv).ravel())
+            g, J = problem.active_constraints(ExtractValue(zv).ravel())
             return InitializeAutoDiff(g, J @ ExtractGradient(zv)).ravel()
-        return problem.constraints(zv)[0]
+        return problem.active_constraints(zv)[0]
 
-    prog.AddConstraint(visibility, problem.g_lower, problem.g_upper, z, description="visibility")
+    rows = problem.active
+    if rows.size:
+        prog.AddConstraint(visibility, problem.g_lower[rows], problem.g_upper[rows], z,
+                           description="visibility")
     return prog, z
 
 

@@ -220,6 +220,7 @@ def random_suite(
     points_O: np.ndarray | None = None,
     margin_fraction: float = 0.02,
     max_tries: int = 1000,
+    tilt_min_deg: float = 0.0,
 ) -> TaskSuite:
     """``n`` random tasks whose initial and desired views are drawn independently.
 
@@ -233,8 +234,9 @@ def random_suite(
       ``cos(view_angle) ~ U(cos(cone_deg), 1)``, ``view_azimuth ~ U(0, 360)`` deg;
     * roll about the optical axis ``~ U(-roll_deg, roll_deg)``, relative to the look-at frame
       (which equals O's axes for a frontal view);
-    * tilt of the optical axis off the target centroid ``~ U(0, tilt_deg)`` in a direction
-      ``~ U(0, 360)`` deg.
+    * tilt of the optical axis off the target centroid ``~ U(tilt_min_deg, tilt_deg)`` in a
+      direction ``~ U(0, 360)`` deg (a positive ``tilt_min_deg`` puts the target near the
+      border of the view).
 
     A view is rejected and redrawn if a point has depth <= 0 or lies within
     ``margin_fraction`` of the image size of the border (or outside); for the initial view the
@@ -255,13 +257,13 @@ def random_suite(
         and 0.0 < lo <= hi
         and 0.0 <= cone_deg < 90.0
         and 0.0 <= roll_deg <= 180.0
-        and 0.0 <= tilt_deg < 90.0
+        and 0.0 <= tilt_min_deg <= tilt_deg < 90.0
         and 0.0 <= margin_fraction < 0.5
         and max_tries >= 1
     ):
         raise ValueError(
             "random_suite: need n >= 1, 0 < d_min <= d_max, 0 <= cone_deg < 90, "
-            "0 <= roll_deg <= 180, 0 <= tilt_deg < 90, 0 <= margin < 0.5"
+            "0 <= roll_deg <= 180, 0 <= tilt_min_deg <= tilt_deg < 90, 0 <= margin < 0.5"
         )
     if np.max(np.abs(P[:, 2])) > 1e-9 * np.max(np.abs(P)):
         raise ValueError("random_suite: points_O must lie in the plane z_O = 0")
@@ -286,7 +288,7 @@ def random_suite(
                 "view_angle_deg": float(np.rad2deg(np.arccos(1.0 - (1.0 - cos_cone) * u[1]))),
                 "view_azimuth_deg": 360.0 * u[2],
                 "roll_deg": roll_deg * (2.0 * u[3] - 1.0),
-                "tilt_deg": tilt_deg * u[4],
+                "tilt_deg": tilt_min_deg + (tilt_deg - tilt_min_deg) * u[4],
                 "tilt_azimuth_deg": 360.0 * u[5],
             }
             s = {k: float(v) for k, v in s.items()}
@@ -321,6 +323,7 @@ def random_suite(
         "cone_deg": float(cone_deg),
         "roll_deg": float(roll_deg),
         "tilt_deg": float(tilt_deg),
+        **({"tilt_min_deg": float(tilt_min_deg)} if tilt_min_deg else {}),
         "margin_fraction": float(margin_fraction),
         "max_tries": int(max_tries),
         "auxiliary_offset_fraction": DEFAULT_AUXILIARY_OFFSET_FRACTION,
