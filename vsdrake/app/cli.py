@@ -85,8 +85,17 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
     )
 
 
+def _refuse_views_outside_image(args, suite) -> None:
+    """Refuse up front the tasks that start or end with points outside the image."""
+    if getattr(args, "on_leave_image", "stop") != "continue":
+        from vsdrake.tasks.visibility import check_views_inside_image
+
+        check_views_inside_image(suite)
+
+
 def cmd_plan(args) -> int:
     suite = load_tasks(args.tasks)
+    _refuse_views_outside_image(args, suite)
     config = config_from_args(args)
     if args.samples < 2:
         raise ValueError(f"--samples must be >= 2, got {args.samples}")
@@ -115,6 +124,7 @@ def cmd_run(args) -> int:
     from vsdrake.app.batch import run_suite, stream_path
 
     suite = load_tasks(args.tasks)
+    _refuse_views_outside_image(args, suite)
     config = config_from_args(args, args.method)
 
     def progress(done: int, total: int, r: dict) -> None:
@@ -193,6 +203,9 @@ def add_plan_parser(sub) -> None:
     p.add_argument("--out", required=True, help="plans JSON file to write")
     p.add_argument("--samples", type=int, default=200, help="samples per plan")
     p.add_argument("--figures", default=None, help="directory for image/3D path figures")
+    p.add_argument("--on-leave-image", choices=("stop", "continue"), default="stop",
+                   help="stop: refuse tasks whose initial or desired view has points outside "
+                        "the image; continue: treat the sensor as unbounded")
     add_controller_arguments(p)
     p.set_defaults(func=cmd_plan)
 
@@ -214,7 +227,8 @@ def add_run_parser(sub) -> None:
                    help="simulated time after the plan [s]")
     r.add_argument("--max-time", type=float, default=None, help="hard limit of simulated time")
     r.add_argument("--on-leave-image", choices=("stop", "continue"), default="stop",
-                   help="stop (target lost) or continue when a point leaves the image")
+                   help="stop (target lost) or continue when a point leaves the image; with "
+                        "stop, tasks that start or end outside the image are refused up front")
     r.add_argument("--save-logs", default=None, help="directory for .npz records")
     r.add_argument("--plots", default=None, help="directory for figures")
     r.add_argument("--meshcat", default=None, metavar="FILE",
