@@ -62,6 +62,42 @@ def _planner_cost(scenario, samples: int, repeats: int) -> list[float]:
     return out
 
 
+#: The suite of the optimised-planner figure: the target near the border of both views.
+BORDER_SUITE = {"n": 100, "seed": 5, "cone_deg": 70.0, "tilt_min_deg": 10.0, "tilt_deg": 22.0}
+
+
+def _optimized_planner_cost(repeats: int) -> dict:
+    """Plan time [ms] (analytic candidates, then the Drake optimiser) of the tasks of a
+    near-border suite (:data:`BORDER_SUITE`, the paper's 10 mm sensor) on which no analytic
+    candidate keeps the safety margin: median over tasks of each task's median."""
+    from vsdrake.math.plan_images import plan_from_images
+    from vsdrake.math.planning import DEFAULT_SAFETY_MARGIN
+    from vsdrake.optim import plan_from_images_optimized
+    from vsdrake.tasks.suites import PAPER_CAMERA, random_suite
+
+    suite = random_suite(camera=PAPER_CAMERA, **BORDER_SUITE)
+    per_task, margins = [], []
+    for task in suite.tasks:
+        m = scenario_from_task(suite, task).measurements
+        args = (m.K, m.p_initial, m.p_desired, m.p_auxiliary)
+        plan, _ = plan_from_images(*args, image_bounds=m.image_bounds, policy="analytic")
+        half = 0.5 * float(np.min(np.diff(m.image_bounds, axis=1)))
+        best = max(c.image_margin for c in plan.candidates if c.feasible)
+        if best >= DEFAULT_SAFETY_MARGIN * half:
+            continue
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            plan, _ = plan_from_images_optimized(*args, image_bounds=m.image_bounds)
+            times.append(time.perf_counter() - t0)
+        per_task.append(statistics.median(times))
+        margins.append(plan.candidates[-1].image_margin / half)
+    return {"median": 1e3 * statistics.median(per_task) if per_task else None,
+            "max": 1e3 * max(per_task) if per_task else None, "tasks": len(per_task),
+            "suite": dict(BORDER_SUITE, camera="paper"), "target_ms": 200.0,
+            "margins_over_half_size": margins}
+
+
 def _loop_costs(build, scenario, config, t_end, repeats, factory):
     from vsdrake.sim.baseline import numpy_loop_for
 
@@ -118,6 +154,7 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
     planner = _planner_cost(scenario, samples, 5 * repeats)
     result["planner_ms_per_plan"] = {"median": 1e3 * statistics.median(planner),
                                      "samples": samples}
+    result["optimized_planner_ms_per_plan"] = _optimized_planner_cost(min(repeats, 3))
     for label, build in (("planned", build_planned_ibvs), ("classical", build_classical_ibvs)):
         for plant, factory in (("python_kinematics", make_free_flying_camera),
                                ("cxx_kinematics", make_symbolic_free_flying_camera)):
@@ -139,6 +176,11 @@ def format_bench(result: dict) -> str:
     """A few human-readable lines of :func:`run_bench`'s result."""
     lines = [f"planner: {result['planner_ms_per_plan']['median']:.3f} ms per plan "
              f"({result['planner_ms_per_plan']['samples']} samples; target <= 2 ms)"]
+    opt = result.get("optimized_planner_ms_per_plan")
+    if opt and opt["tasks"]:
+        lines.append(f"optimised planner: {opt['median']:.0f} ms per plan (median of "
+                     f"{opt['tasks']} near-border tasks needing it, max {opt['max']:.0f} ms; "
+                     f"target <= 200 ms)")
     for key, r in result.items():
         if isinstance(r, dict) and "drake_us_per_step" in r:
             lines.append(f"{key:28s} drake {r['drake_us_per_step']:7.1f} us/step   numpy "
