@@ -92,3 +92,13 @@ def test_spline_rates_quaternions_and_references_match_finite_differences():
         np.testing.assert_allclose(one.x_d, ref.features_desired[k].ravel(), atol=1e-14)
         np.testing.assert_allclose(one.xd_dot, ref.features_desired_dot[k].ravel(), atol=1e-12)
         np.testing.assert_allclose(rotation_from_quaternion(one.q_d), ref.R_d[k], atol=1e-12)
+
+
+def test_active_rows_evaluated_on_their_samples_equal_the_full_rows():
+    problem, rng = _problem(6)
+    z = problem.z0 + 0.05 * rng.normal(size=problem.n_vars)
+    g, J = problem.constraints(z)
+    for rows in (rng.choice(g.size, 37, replace=False), [g.size - 1, 5, 170, 400], [3]):
+        problem.set_active(rows)
+        g_a, J_a = problem.active_constraints(z)
+        assert np.array_equal(g_a, g[np.unique(rows)]) and np.array_equal(J_a, J[problem.active])

@@ -76,7 +76,7 @@ def _optimized_planner_cost(repeats: int) -> dict:
     from vsdrake.tasks.suites import PAPER_CAMERA, random_suite
 
     suite = random_suite(camera=PAPER_CAMERA, **BORDER_SUITE)
-    per_task, margins = [], []
+    per_task, cpu, margins = [], [], []
     for task in suite.tasks:
         m = scenario_from_task(suite, task).measurements
         args = (m.K, m.p_initial, m.p_desired, m.p_auxiliary)
@@ -85,15 +85,18 @@ def _optimized_planner_cost(repeats: int) -> dict:
         best = max(c.image_margin for c in plan.candidates if c.feasible)
         if best >= DEFAULT_SAFETY_MARGIN * half:
             continue
-        times = []
+        times, cpu_times = [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             plan, _ = plan_from_images_optimized(*args, image_bounds=m.image_bounds)
             times.append(time.perf_counter() - t0)
+            cpu_times.append(time.process_time() - c0)
         per_task.append(statistics.median(times))
+        cpu.append(statistics.median(cpu_times))
         margins.append(plan.candidates[-1].image_margin / half)
     return {"median": 1e3 * statistics.median(per_task) if per_task else None,
             "max": 1e3 * max(per_task) if per_task else None, "tasks": len(per_task),
+            "cpu_median": 1e3 * statistics.median(cpu) if cpu else None,
             "suite": dict(BORDER_SUITE, camera="paper"), "target_ms": 200.0,
             "margins_over_half_size": margins}
 
@@ -179,8 +182,8 @@ def format_bench(result: dict) -> str:
     opt = result.get("optimized_planner_ms_per_plan")
     if opt and opt["tasks"]:
         lines.append(f"optimised planner: {opt['median']:.0f} ms per plan (median of "
-                     f"{opt['tasks']} near-border tasks needing it, max {opt['max']:.0f} ms; "
-                     f"target <= 200 ms)")
+                     f"{opt['tasks']} near-border tasks needing it, max {opt['max']:.0f} ms, "
+                     f"CPU {opt['cpu_median']:.0f} ms; target <= 200 ms)")
     for key, r in result.items():
         if isinstance(r, dict) and "drake_us_per_step" in r:
             lines.append(f"{key:28s} drake {r['drake_us_per_step']:7.1f} us/step   numpy "

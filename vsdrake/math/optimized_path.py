@@ -187,7 +187,7 @@ class PathProblem:
         self.z_lower = np.concatenate([np.full(3 * self.n_int, -big),
                                        np.full(3 * self.n_int, -MAX_CORRECTION_RAD)])
         self.z_upper = -self.z_lower
-        self.active = np.arange(self.g_lower.size)
+        self.set_active(np.arange(self.g_lower.size))
 
     def near_rows(self, z, slack: float) -> np.ndarray:
         """Constraint rows (indices) violated or within ``slack`` of their bound at ``z``."""
@@ -197,12 +197,21 @@ class PathProblem:
 
     def set_active(self, rows) -> None:
         """Restrict the program to constraint rows ``rows`` (constraint generation)."""
-        self.active = np.unique(np.asarray(rows, dtype=int))
+        self.active = rows = np.unique(np.asarray(rows, dtype=int))
+        S, N = self.s.size, self.m.shape[0]
+        img, dep = rows < 2 * S * N, (rows >= 2 * S * N) & (rows < 3 * S * N)
+        k = np.where(img, rows // (2 * N), np.where(dep, (rows - 2 * S * N) // N, rows - 3 * S * N))
+        self._samples = np.unique(k)
+        kk, n = np.searchsorted(self._samples, k), self._samples.size
+        self._local = np.where(img, kk * 2 * N + rows % (2 * N),
+                               np.where(dep, 2 * n * N + kk * N + (rows - 2 * S * N) % N,
+                                        3 * n * N + kk))
 
     def active_constraints(self, z):
-        """``(g, J)`` of the active rows (see :meth:`set_active`)."""
-        g, J = self.constraints(z)
-        return g[self.active], J[self.active]
+        """``(g, J)`` of the active rows (see :meth:`set_active`), evaluated on their samples
+        only."""
+        g, J = self.constraints(z, self._samples)
+        return g[self._local], J[self._local]
 
     # -- set-up -------------------------------------------------------------------------------
     def _end_view(self, R, p):
@@ -268,12 +277,15 @@ class PathProblem:
         z = np.asarray(z, dtype=float)
         return float(z @ self.Q @ z + 2.0 * self.b @ z + self.cost_constant)
 
-    def constraints(self, z):
-        """Constraint values ``g`` (M,) and their Jacobian (M, n_vars) at ``z``."""
+    def constraints(self, z, samples=None):
+        """Constraint values ``g`` (M,) and their Jacobian (M, n_vars) at ``z`` (on the sample
+        indices ``samples`` only, in the same layout, if given)."""
         P, Rv = self.control_points(z)
-        p, r = self.B @ P, self.B @ Rv
+        ks = slice(None) if samples is None else samples
+        B, Bi = self.B[ks], self.Bi[ks]
+        p, r = B @ P, B @ Rv
         E = exp_so3(r)
-        Rt = np.swapaxes(self.R_ref @ E, 1, 2)  # R_d^T (S, 3, 3)
+        Rt = np.swapaxes(self.R_ref[ks] @ E, 1, 2)  # R_d^T (S, 3, 3)
         q = np.einsum("sik,snk->sni", Rt, self.m[None] - p[:, None, :] * self.c[None, :, None])
         iz = 1.0 / q[..., 2]
         mx, my = q[..., 0] * iz, q[..., 1] * iz
@@ -285,18 +297,20 @@ class PathProblem:
         dm[..., 0, 2], dm[..., 1, 2] = -mx * iz, -my * iz
         dx = np.einsum("ab,snbk->snak", K[:2, :2], dm) / self.h[None, None, :, None]
         dq_dp = -self.c[None, :, None, None] * Rt[:, None]  # (S, N, 3, 3)
-        dq_dr = np.einsum("snik,skl->snil", skew(q), right_jacobian_so3(r))
-        dz_q = np.zeros((S, N, 3))
-        dz_q[..., 2] = 1.0 / self.c
-        Bi = self.Bi
-        J_img = np.concatenate([
-            np.einsum("snak,snkl,si->snail", dx, dq_dp, Bi).reshape(S * N * 2, -1),
-            np.einsum("snak,snkl,si->snail", dx, dq_dr, Bi).reshape(S * N * 2, -1)], 1)
-        J_z = np.concatenate([
-            np.einsum("snk,snkl,si->snil", dz_q, dq_dp, Bi).reshape(S * N, -1),
-            np.einsum("snk,snkl,si->snil", dz_q, dq_dr, Bi).reshape(S * N, -1)], 1)
-        J_pl = np.concatenate([-np.einsum("l,si->sil", self.n_i, Bi).reshape(S, -1),
-                               np.zeros((S, 3 * self.n_int))], 1)
+        dq_dr = skew(q) @ right_jacobian_so3(r)[:, None]
+        dq = np.concatenate([dq_dp, dq_dr], axis=-1)  # (S, N, 3, 6): d q / d (p, r)
+        dimg = dx @ dq  # (S, N, 2, 6)
+        ddep = dq[..., 2, :] / self.c[None, :, None]  # (S, N, 6)
+        n_int = Bi.shape[1]
+
+        def chain(D):  # (..., 6) per sample -> (..., [P_int, Rv_int]) with the spline basis
+            lead = D.shape[1:-1]
+            Bx = Bi.reshape((S,) + (1,) * len(lead) + (n_int, 1))
+            out = np.concatenate([D[..., None, :3] * Bx, D[..., None, 3:] * Bx], axis=-2)
+            return out.reshape(S, *lead, 2, n_int, 3).reshape(-1, 6 * n_int)
+
+        dpl = np.concatenate([-np.broadcast_to(self.n_i, (S, 3)), np.zeros((S, 3))], axis=-1)
+        J_img, J_z, J_pl = chain(dimg), chain(ddep), chain(dpl[:, None, :])
         g = np.concatenate([(x / self.h).ravel(), (q[..., 2] / self.c).ravel(),
                             1.0 - p @ self.n_i])
         return g, np.concatenate([J_img, J_z, J_pl], 0)

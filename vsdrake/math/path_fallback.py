@@ -25,7 +25,7 @@ CHECK_SAMPLES = 241
 INFLATE = 1.15
 #: Constraint generation: rows within this slack (image rows in half-sizes) of their bound at
 #: the warm start, then rows violated or within the second slack at each solution.
-SLACK_START, SLACK_ADD, MAX_ROUNDS = 0.25, 0.02, 5
+SLACK_START, SLACK_ADD, MAX_ROUNDS = 0.4, 0.05, 5
 
 
 def _solve_by_constraint_generation(problem: PathProblem, optimizer: Optimizer):

@@ -68,7 +68,7 @@ def solve_path_problem(
         impl = SnoptSolver()
         options.SetOption(impl.id(), "Major iterations limit", int(max_iterations))
         options.SetOption(impl.id(), "Major feasibility tolerance", 1e-7)
-        options.SetOption(impl.id(), "Major optimality tolerance", 1e-5)
+        options.SetOption(impl.id(), "Major optimality tolerance", 1e-4)
     else:
         impl = IpoptSolver()
         options.SetOption(impl.id(), "max_iter", int(max_iterations))
