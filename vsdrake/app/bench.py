@@ -49,14 +49,14 @@ def machine_description() -> dict:
 
 
 def _planner_cost(scenario, samples: int, repeats: int) -> list[float]:
-    from vsdrake.math.plan_images import plan_from_images
+    from vsdrake.optim import plan_from_images_optimized  # analytic unless it is needed
 
     meas = scenario.measurements
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        plan, _ = plan_from_images(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
-                                   image_bounds=meas.image_bounds)
+        plan, _ = plan_from_images_optimized(meas.K, meas.p_initial, meas.p_desired,
+                                             meas.p_auxiliary, image_bounds=meas.image_bounds)
         plan.sample(np.linspace(0.0, plan.duration_s, samples))
         out.append(time.perf_counter() - t0)
     return out
