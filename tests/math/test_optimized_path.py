@@ -102,3 +102,16 @@ def test_active_rows_evaluated_on_their_samples_equal_the_full_rows():
         problem.set_active(rows)
         g_a, J_a = problem.active_constraints(z)
         assert np.array_equal(g_a, g[np.unique(rows)]) and np.array_equal(J_a, J[problem.active])
+
+
+def test_the_math_layer_never_imports_pydrake():
+    import ast
+    from pathlib import Path
+
+    import vsdrake.math
+
+    for path in Path(vsdrake.math.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            assert not any(n.split(".")[0] == "pydrake" for n in names), path.name

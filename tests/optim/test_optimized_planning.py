@@ -144,3 +144,24 @@ def test_paper_simulation_2_on_its_10_mm_sensor_is_refused_up_front(tmp_path, ca
     code = main(["plan", "--tasks", str(tasks), "--out", str(tmp_path / "p.json"),
                  "--on-leave-image", "continue", "--samples", "5"])
     assert code in (0, 1) and (tmp_path / "p.json").exists()  # runs as before: not refused
+
+
+def test_plan_command_output_carries_the_optimised_plan(tmp_path):
+    tasks, out = tmp_path / "hard.json", tmp_path / "plans.json"
+    save_tasks(HARD, tasks)
+    assert main(["plan", "--tasks", str(tasks), "--out", str(out), "--samples", "5"]) == 0
+    import json
+
+    plans = json.loads(out.read_text())["plans"]
+    assert [p["variant"] for p in plans] == ["optimized"] * 3
+    for p in plans:
+        info = p["optimizer"]
+        assert info["solver"] == "SNOPT" and info["image_margin"] >= 0.95 * SAFETY
+        assert {"status", "evaluations", "time_s", "warm_start", "attempts"} <= set(info)
+        assert p["candidates"][-1]["family"] == "optimized" and not p["warnings"]
+    assert main(["plan", "--tasks", str(tasks), "--out", str(out), "--samples", "5",
+                 "--policy", "analytic"]) == 0
+    plans = json.loads(out.read_text())["plans"]
+    assert all(p["variant"] != "optimized" and p["warnings"] for p in plans)
+    assert main(["plan", "--tasks", str(tasks), "--out", str(out),
+                 "--safety-margin", "1.5"]) == 2
