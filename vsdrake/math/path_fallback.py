@@ -23,6 +23,8 @@ __all__ = ["FallbackOutcome", "optimize_visible_path", "path_check"]
 CHECK_SAMPLES = 241
 #: The program asks for this much more than the safety margin (room between its samples).
 INFLATE = 1.15
+#: A checked margin of this share of the safety margin ends the search (no other warm start).
+ACCEPT = 0.9
 #: Constraint generation: rows within this slack (image rows in half-sizes) of their bound at
 #: the warm start, then rows violated or within the second slack at each solution.
 SLACK_START, SLACK_ADD, MAX_ROUNDS = 0.4, 0.05, 5
@@ -73,7 +75,7 @@ def optimize_visible_path(
     optimizer: Optimizer, *, max_starts: int = 2, problem_options: dict | None = None,
 ) -> FallbackOutcome:
     """Optimise from up to ``max_starts`` warm starts; stop at the first one whose checked
-    margin reaches ``safety_margin``; return the best checked result.
+    margin reaches ``ACCEPT * safety_margin``; return the best checked result.
 
     Parameters
     ----------
@@ -97,7 +99,7 @@ def optimize_visible_path(
         attempts.append(attempt)
         if ok and (best is None or margin > best[1]):
             best = (path, margin, z_min, pl_min, attempt)
-        if ok and margin >= safety_margin * (1.0 - 1e-6):
+        if ok and margin >= ACCEPT * safety_margin:
             break
     info = {"attempts": attempts, "safety_margin": float(safety_margin),
             "time_s": float(sum(a["time_s"] for a in attempts))}
