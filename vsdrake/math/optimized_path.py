@@ -133,21 +133,25 @@ Optimizer = Callable[["PathProblem"], OptimizerResult]
 class PathProblem:
     """The visibility-keeping path program, warm-started from an analytic candidate.
 
-    Decision variables ``z = [P_1..P_{n-2}, Rv_1..Rv_{n-2}]`` (6 (n - 2),). Constraints, at
-    ``samples`` path parameters strictly inside (0, 1), stacked as
-    ``[x_j(s_k) / h (S, N, 2), Z_j/d_i (S, N), 1 - n_i^T p (S,)]`` with bounds
-    ``g_lower <= g(z) <= g_upper``: every point inside the image bounds shrunk by the required
-    margin (the safety margin, ramped from the end views' own margin over ``ramp`` of ``s`` so
+    Decision variables ``z = [P_1..P_{n-2}, Rv_1..Rv_{n-2}, mu]`` (6 (n - 2) + 1,), ``mu`` the
+    image margin kept (over the smaller half-size ``h_min``), boxed to
+    ``[margin, max_margin] / h_min``. Constraints, at ``samples`` path parameters strictly
+    inside (0, 1), stacked as ``[x_j(s_k)/h - phi_k mu h_min/h (S, N, 2),
+    x_j(s_k)/h + phi_k mu h_min/h (S, N, 2), Z_j/d_i (S, N), 1 - n_i^T p (S,)]`` with bounds
+    ``g_lower <= g(z) <= g_upper``: every point inside the image bounds shrunk by the margin
+    ``mu`` (ramped by ``phi`` from the nearer end view's own margin over ``ramp`` of ``s``, so
     that views already nearer the border than the margin stay feasible), in front of the camera
     and the camera on its side of the plane. Cost ``z^T Q z + 2 b^T z + const``: squared first
     differences (path length) and second differences (smoothness) of ``P``, and of ``Rv`` plus
-    ``|Rv|^2`` (rotation beyond the reference).
+    ``|Rv|^2`` (rotation beyond the reference), minus ``w_margin mu`` (a margin above the
+    required one is worth some length: the tracking error of the closed loop needs room).
 
     Parameters
     ----------
     K : (3, 3); image_bounds : (2, 2); m_initial : (N, 3) initial rays; n_i : (3,) normal.
     warm : the analytic candidate to start from (gives the reference rotation and the fixed
-        ends); margin : required image margin [image units].
+        ends); margin : required image margin [image units]; max_margin : the most worth asking
+    for (default ``margin``: a fixed margin).
     n_ctrl : control points per spline; samples : constraint samples.
     """
 
@@ -160,6 +164,8 @@ class PathProblem:
         warm: PathSpec,
         margin: float,
         *,
+        max_margin: float | None = None,
+        w_margin: float = 1.0,
         n_ctrl: int = 8,
         samples: int = 40,
         ramp: float = 0.1,
@@ -175,18 +181,22 @@ class PathProblem:
         self.tau = np.asarray(warm.tau, dtype=float)
         self.knots = clamped_knots(n_ctrl)
         self.n_ctrl, self.n_int = n_ctrl, n_ctrl - 2
-        self.n_vars = 6 * self.n_int
+        self.n_vars = 6 * self.n_int + 1
+        self.w_margin = float(w_margin)
         self.s = np.linspace(0.0, 1.0, samples + 2)[1:-1]
         self.B = basis_matrices(self.knots, 3, self.s, 0)[0]
         self.Bi = self.B[:, 1:-1]
         self.R_ref = rotation_from_axis_angle(self.u_ref, self.s * self.theta_ref)
         self.h = 0.5 * (self.bounds[:, 1] - self.bounds[:, 0])
+        self.h_min = float(self.h.min())
+        mu_lo = self.margin / self.h_min
+        mu_hi = max(self.margin, self.margin if max_margin is None else max_margin) / self.h_min
         self._bounds_and_cost(ramp, weights)
-        self.z0 = self._warm_start()
+        self.z0 = np.append(self._warm_start(), mu_lo)
         big = 3.0 * (1.0 + float(np.linalg.norm(self.tau)))
         self.z_lower = np.concatenate([np.full(3 * self.n_int, -big),
-                                       np.full(3 * self.n_int, -MAX_CORRECTION_RAD)])
-        self.z_upper = -self.z_lower
+                                       np.full(3 * self.n_int, -MAX_CORRECTION_RAD), [mu_lo]])
+        self.z_upper = np.append(-self.z_lower[:-1], mu_hi)
         self.set_active(np.arange(self.g_lower.size))
 
     def near_rows(self, z, slack: float) -> np.ndarray:
@@ -199,13 +209,15 @@ class PathProblem:
         """Restrict the program to constraint rows ``rows`` (constraint generation)."""
         self.active = rows = np.unique(np.asarray(rows, dtype=int))
         S, N = self.s.size, self.m.shape[0]
-        img, dep = rows < 2 * S * N, (rows >= 2 * S * N) & (rows < 3 * S * N)
-        k = np.where(img, rows // (2 * N), np.where(dep, (rows - 2 * S * N) // N, rows - 3 * S * N))
+        widths = np.array([2 * N, 2 * N, N, 1])  # rows per sample of each block
+        starts = np.concatenate([[0], np.cumsum(S * widths)])
+        block = np.searchsorted(starts, rows, side="right") - 1
+        k, within = np.divmod(rows - starts[block], widths[block])
         self._samples = np.unique(k)
-        kk, n = np.searchsorted(self._samples, k), self._samples.size
-        self._local = np.where(img, kk * 2 * N + rows % (2 * N),
-                               np.where(dep, 2 * n * N + kk * N + (rows - 2 * S * N) % N,
-                                        3 * n * N + kk))
+        n = self._samples.size
+        local_starts = np.concatenate([[0], np.cumsum(n * widths)])
+        kk = np.searchsorted(self._samples, k)
+        self._local = local_starts[block] + kk * widths[block] + within
 
     def active_constraints(self, z):
         """``(g, J)`` of the active rows (see :meth:`set_active`), evaluated on their samples
@@ -224,18 +236,20 @@ class PathProblem:
         m0, z0 = self._end_view(np.eye(3), np.zeros(3))
         R1 = rotation_from_axis_angle(self.u_ref, np.array([self.theta_ref]))[0]
         m1, z1 = self._end_view(R1, self.tau)
-        req = np.full(S, self.margin)
-        for base, dist in ((min(m0, self.margin), self.s), (min(m1, self.margin), 1 - self.s)):
-            req = np.minimum(req, base + (self.margin - base) * np.minimum(1.0, dist / ramp))
-        lo = (self.bounds[:, 0][None, :] + req[:, None]) / self.h
-        hi = (self.bounds[:, 1][None, :] - req[:, None]) / self.h
-        self.required_margin = req
+        near_start = self.s <= 0.5  # margin required: phi mu + (1 - phi) base of the nearer end
+        self.phi = np.minimum(1.0, np.minimum(self.s, 1.0 - self.s) / ramp)
+        base = np.where(near_start, min(m0, self.margin), min(m1, self.margin))
+        rest = (1.0 - self.phi) * base
+        lo = (self.bounds[:, 0][None, :] + rest[:, None]) / self.h
+        hi = (self.bounds[:, 1][None, :] - rest[:, None]) / self.h
         pl0, pl1 = 1.0, 1.0 - float(self.n_i @ self.tau)
         z_min = min(0.05, 0.5 * z0, 0.5 * z1)
         pl_min = min(0.05, 0.5 * pl0, 0.5 * pl1)
         self.g_lower = np.concatenate([np.repeat(lo[:, None, :], N, 1).ravel(),
+                                       np.full(2 * S * N, -np.inf),
                                        np.full(S * N, z_min), np.full(S, pl_min)])
-        self.g_upper = np.concatenate([np.repeat(hi[:, None, :], N, 1).ravel(),
+        self.g_upper = np.concatenate([np.full(2 * S * N, np.inf),
+                                       np.repeat(hi[:, None, :], N, 1).ravel(),
                                        np.full(S * N + S, np.inf)])
         n = self.n_ctrl
         D1, D2 = np.diff(np.eye(n), 1, axis=0), np.diff(np.eye(n), 2, axis=0)
@@ -246,9 +260,10 @@ class PathProblem:
         Q = np.zeros((self.n_vars, self.n_vars))
         k = 3 * self.n_int
         Q[:k, :k] = np.kron(Hp[1:-1, 1:-1], np.eye(3))
-        Q[k:, k:] = np.kron(Hr[1:-1, 1:-1], np.eye(3))
+        Q[k:2 * k, k:2 * k] = np.kron(Hr[1:-1, 1:-1], np.eye(3))
         self.Q = Q
-        self.b = np.concatenate([(Hp[1:-1][:, [0, -1]] @ ends).ravel(), np.zeros(k)])
+        self.b = np.concatenate([(Hp[1:-1][:, [0, -1]] @ ends).ravel(), np.zeros(k),
+                                 [-0.5 * self.w_margin]])
         self.cost_constant = float(np.sum(ends * (Hp[[0, -1]][:, [0, -1]] @ ends)))
 
     def _warm_start(self):
@@ -264,7 +279,7 @@ class PathProblem:
         z = np.asarray(z, dtype=float)
         k = 3 * self.n_int
         P = np.vstack([np.zeros(3), z[:k].reshape(-1, 3), self.tau])
-        Rv = np.vstack([np.zeros(3), z[k:].reshape(-1, 3), np.zeros(3)])
+        Rv = np.vstack([np.zeros(3), z[k:2 * k].reshape(-1, 3), np.zeros(3)])
         return P, Rv
 
     def path_from(self, z) -> SplinePath:
@@ -282,7 +297,8 @@ class PathProblem:
         indices ``samples`` only, in the same layout, if given)."""
         P, Rv = self.control_points(z)
         ks = slice(None) if samples is None else samples
-        B, Bi = self.B[ks], self.Bi[ks]
+        B, Bi, phi = self.B[ks], self.Bi[ks], self.phi[ks]
+        mu = float(np.asarray(z, dtype=float)[-1])
         p, r = B @ P, B @ Rv
         E = exp_so3(r)
         Rt = np.swapaxes(self.R_ref[ks] @ E, 1, 2)  # R_d^T (S, 3, 3)
@@ -311,9 +327,14 @@ class PathProblem:
 
         dpl = np.concatenate([-np.broadcast_to(self.n_i, (S, 3)), np.zeros((S, 3))], axis=-1)
         J_img, J_z, J_pl = chain(dimg), chain(ddep), chain(dpl[:, None, :])
-        g = np.concatenate([(x / self.h).ravel(), (q[..., 2] / self.c).ravel(),
-                            1.0 - p @ self.n_i])
-        return g, np.concatenate([J_img, J_z, J_pl], 0)
+        shift = np.broadcast_to((phi[:, None] * (self.h_min / self.h)[None, :])[:, None, :],
+                                (S, N, 2)).ravel()  # d (margin row) / d mu
+        g_img = (x / self.h).ravel()
+        g = np.concatenate([g_img - shift * mu, g_img + shift * mu,
+                            (q[..., 2] / self.c).ravel(), 1.0 - p @ self.n_i])
+        J = np.concatenate([J_img, J_img, J_z, J_pl], 0)
+        d_mu = np.concatenate([-shift, shift, np.zeros(J_z.shape[0] + J_pl.shape[0])])
+        return g, np.concatenate([J, d_mu[:, None]], 1)
 
     def violation(self, z) -> float:
         """Largest constraint violation at ``z`` (0 when feasible; image rows in half-sizes)."""

@@ -25,6 +25,9 @@ CHECK_SAMPLES = 241
 INFLATE = 1.15
 #: A checked margin of this share of the safety margin ends the search (no other warm start).
 ACCEPT = 0.9
+#: The program trades path length for margin up to this multiple of the safety margin (the
+#: closed loop's tracking error, e.g. while the depth adapts, needs room beyond the plan).
+MAX_MARGIN_FACTOR = 4.0
 #: Constraint generation: rows within this slack (image rows in half-sizes) of their bound at
 #: the warm start, then rows violated or within the second slack at each solution.
 SLACK_START, SLACK_ADD, MAX_ROUNDS = 0.4, 0.05, 5
@@ -85,6 +88,7 @@ def optimize_visible_path(
     best, attempts = None, []
     for spec in warm_specs[:max_starts]:
         problem = PathProblem(K, bounds, m_i, n_i, spec, INFLATE * safety_margin,
+                              max_margin=MAX_MARGIN_FACTOR * safety_margin,
                               **(problem_options or {}))
         res = _solve_by_constraint_generation(problem, optimizer)
         path = problem.path_from(res.z)
