@@ -165,3 +165,15 @@ def test_plan_command_output_carries_the_optimised_plan(tmp_path):
     assert all(p["variant"] != "optimized" and p["warnings"] for p in plans)
     assert main(["plan", "--tasks", str(tasks), "--out", str(out),
                  "--safety-margin", "1.5"]) == 2
+
+
+def test_ipopt_solves_the_same_program_inside_the_image():
+    from vsdrake.optim import drake_path_optimizer
+
+    plan, _ = _plan("corner_a", optimizer=drake_path_optimizer("ipopt"))
+    assert plan.variant == "optimized" and plan.optimizer["solver"] == "IPOPT"
+    margin, z_min, plane_min = path_check(plan.K, plan.image_bounds, plan.m_initial, plan.n_i,
+                                          plan.path, samples=2001)
+    assert margin >= 0.95 * SAFETY and z_min > 0.0 and plane_min > 0.0
+    with pytest.raises(ValueError, match="solver must be one of"):
+        drake_path_optimizer("gurobi")
