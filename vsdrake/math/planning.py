@@ -7,7 +7,9 @@ image with the largest margin, time it with the quintic law and map it to image 
 
     H_d(s) = R_d(s)^T (I - p(s) n_i^T),   m_d,j ∝ H_d(s) m_i,j,   x_d,j = K m_d,j
 
-with analytic rates ``dx_d/dt = ds/dt · dx_d/ds``.
+with analytic rates ``dx_d/dt = ds/dt · dx_d/ds``. When no candidate keeps the safety margin
+and an optimiser is injected, an ``optimized`` spline path is planned instead
+(:mod:`vsdrake.math.path_fallback`, solved by :mod:`vsdrake.optim`).
 """
 
 from __future__ import annotations
