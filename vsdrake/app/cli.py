@@ -28,6 +28,7 @@ from vsdrake.app.paths import check_output_dir, check_output_file, task_output_p
 from vsdrake.app.runner import METHODS, PLANTS, RunConfig, plan_task
 from vsdrake.app.workers import LOG_FORMAT
 from vsdrake.jsonio import write_json
+from vsdrake.math.planning import DEFAULT_SAFETY_MARGIN, POLICIES
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
 from vsdrake.sim.simulate import RunOptions
 from vsdrake.tasks import TaskFileError, load_tasks
@@ -52,8 +53,13 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
                         "plane [m]")
     g.add_argument("--duration", type=float, default=None,
                    help="fix the plan duration [s] (default: from the velocity bounds)")
-    g.add_argument("--policy", choices=("margin", "paper"), default="margin",
-                   help="plan candidate choice")
+    g.add_argument("--policy", choices=POLICIES, default="margin",
+                   help="plan candidate choice: margin/paper (analytic candidates, optimised "
+                        "path when none keeps --safety-margin), analytic (never optimise), "
+                        "optimized (always optimise)")
+    g.add_argument("--safety-margin", type=float, default=DEFAULT_SAFETY_MARGIN,
+                   help="image margin, as a fraction of the image half-size, below which the "
+                        "planner optimises a path (default %(default)s)")
     g.add_argument("--noise", type=float, default=0.0, help="image noise std (image units)")
     g.add_argument("--seed", type=int, default=0, help="noise seed")
     g.add_argument("--focal-error", type=float, default=0.0,
@@ -87,10 +93,19 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         focal_error=args.focal_error,
         duration_s=args.duration,
         policy=args.policy,
+        safety_margin=args.safety_margin,
         save_logs=getattr(args, "save_logs", None),
         plots=getattr(args, "plots", None),
         meshcat=getattr(args, "meshcat", None),
     )
+
+
+def _refuse_views_outside_image(args, suite) -> None:
+    """Refuse up front the tasks that start or end with points outside the image."""
+    if getattr(args, "on_leave_image", "stop") != "continue":
+        from vsdrake.tasks.visibility import check_views_inside_image
+
+        check_views_inside_image(suite)
 
 
 def cmd_plan(args) -> int:
@@ -98,6 +113,7 @@ def cmd_plan(args) -> int:
     if args.figures:
         check_output_dir(args.figures, "--figures")
     suite = load_tasks(args.tasks)
+    _refuse_views_outside_image(args, suite)
     config = config_from_args(args)
     if args.figures:  # the figures are named after the tasks
         for name in suite.names:
@@ -148,6 +164,7 @@ def cmd_run(args) -> int:
                          "results in the stream?)")
     check_run_outputs(args)
     suite = load_tasks(args.tasks)
+    _refuse_views_outside_image(args, suite)
     config = config_from_args(args, args.method)
     progress = Progress(quiet=args.quiet)
     workers = args.workers
@@ -184,12 +201,19 @@ def cmd_tasks(args) -> int:
         suite = random_suite(args.n, args.seed, distance_m=(args.distance_min, args.distance_max),
                              cone_deg=args.cone_deg, roll_deg=args.roll_deg,
                              tilt_deg=args.tilt_deg, margin_fraction=args.margin,
-                             max_tries=args.max_tries)
+                             max_tries=args.max_tries, tilt_min_deg=args.tilt_min_deg,
+                             camera=_random_camera(args.camera))
     else:
         suite = builtin_suite(args.name)
     path = save_tasks(suite, args.out)
     print(f"wrote {len(suite)} task(s) to {path}")
     return 0
+
+
+def _random_camera(name: str):
+    from vsdrake.tasks.suites import DEFAULT_CAMERA, PAPER_CAMERA
+
+    return {"default": DEFAULT_CAMERA, "paper": PAPER_CAMERA}[name]
 
 
 def add_plan_parser(sub) -> None:
@@ -199,6 +223,9 @@ def add_plan_parser(sub) -> None:
     p.add_argument("--out", required=True, help="plans JSON file to write")
     p.add_argument("--samples", type=int, default=200, help="samples per plan")
     p.add_argument("--figures", default=None, help="directory for image/3D path figures")
+    p.add_argument("--on-leave-image", choices=("stop", "continue"), default="stop",
+                   help="stop: refuse tasks whose initial or desired view has points outside "
+                        "the image; continue: treat the sensor as unbounded")
     add_controller_arguments(p)
     p.set_defaults(func=cmd_plan)
 
@@ -220,7 +247,8 @@ def add_run_parser(sub) -> None:
                    help="simulated time after the plan [s]")
     r.add_argument("--max-time", type=float, default=None, help="hard limit of simulated time")
     r.add_argument("--on-leave-image", choices=("stop", "continue"), default="stop",
-                   help="stop (target lost) or continue when a point leaves the image")
+                   help="stop (target lost) or continue when a point leaves the image; with "
+                        "stop, tasks that start or end outside the image are refused up front")
     r.add_argument("--save-logs", default=None, help="directory for .npz records")
     r.add_argument("--plots", default=None, help="directory for figures")
     r.add_argument("--meshcat", default=None, metavar="FILE",
@@ -270,6 +298,11 @@ def add_tasks_parser(sub) -> None:
                      help="roll about the optical axis up to +-this [deg] (<= 180)")
     rnd.add_argument("--tilt-deg", type=float, default=10.0,
                      help="largest angle of the target centroid off the optical axis [deg]")
+    rnd.add_argument("--tilt-min-deg", type=float, default=0.0,
+                     help="smallest tilt of the target centroid off the optical axis [deg] "
+                          "(e.g. 10 with --tilt-deg 22: target near the border of the view)")
+    rnd.add_argument("--camera", choices=("default", "paper"), default="default",
+                     help="default: 1280x960 px, f = 800 px; paper: f = 10 mm, 10 mm sensor")
     rnd.add_argument("--margin", type=float, default=0.02,
                      help="reject views with a point within this fraction of the image size "
                           "of the border")

@@ -90,6 +90,7 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--noise": NON_NEGATIVE,
     "--seed": COUNT,
     "--focal-error": Bound(lo=-0.5, hi=0.5, open_lo=True, open_hi=True),
+    "--safety-margin": Bound(lo=0.0, hi=1.0, open_hi=True),
     # run
     "--image-tolerance": POSITIVE,
     "--settle-time": NON_NEGATIVE,
@@ -105,6 +106,7 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--cone-deg": FINITE,
     "--roll-deg": FINITE,
     "--tilt-deg": FINITE,
+    "--tilt-min-deg": FINITE,
     "--margin": FINITE,
     # bench
     "--repeats": Bound(lo=1.0, integer=True),
