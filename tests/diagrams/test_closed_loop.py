@@ -127,12 +127,14 @@ def test_drake_loop_equals_the_numpy_baseline():
 
 def test_target_lost_is_a_status_and_logs_are_kept(tmp_path):
     """Rolling the square by 180 deg swings its corners (2.8 mm from the centre) through the
-    edges of a +-2.25 mm image that holds them at the start (+-2 mm): the target is lost."""
+    edges of a +-2.25 mm image that holds them at the start (+-2 mm): with the analytic paths
+    only (the optimised one would keep them in view) the target is lost."""
     small = CameraModel(ROLL.camera.K, 0.45 * ROLL.camera.image_bounds)
     suite = dataclasses.replace(ROLL, camera=small)
     assert not started_outside_image(suite, suite.task("roll_180"))
     sc = scenario_from_task(suite, suite.task("roll_180"))
-    loop = build_planned_ibvs(sc, ControllerConfig(gain=50.0, feedforward=False))
+    loop = build_planned_ibvs(sc, ControllerConfig(gain=50.0, feedforward=False),
+                              policy="analytic")
     record = simulate(loop, RunOptions())
     m = compute_metrics(record)
     assert m["status"] == "target_lost" and "left the image" in m["message"]
@@ -173,3 +175,16 @@ def test_calibration_error_of_five_percent_still_converges(name):
 
     result = run_task(PAPER, name, RunConfig(focal_error=0.05))
     assert result["status"] == "converged", result["message"]
+
+
+def test_the_optimised_path_keeps_the_rolling_square_in_the_small_image():
+    """The same task as above with the default policy: no analytic path stays inside the
+    +-2.25 mm image, so the optimised one is planned, and the camera converges with every
+    point in view all along."""
+    small = CameraModel(ROLL.camera.K, 0.45 * ROLL.camera.image_bounds)
+    suite = dataclasses.replace(ROLL, camera=small)
+    sc = scenario_from_task(suite, suite.task("roll_180"))
+    loop = build_planned_ibvs(sc, ControllerConfig())
+    assert loop.plan.variant == "optimized"
+    m = compute_metrics(simulate(loop, RunOptions()))
+    assert m["status"] == "converged" and not m["left_image"], m["message"]
