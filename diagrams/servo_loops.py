@@ -100,6 +100,8 @@ def plan_scenario(
         image_bounds=meas.image_bounds,
         policy=policy,
         limits=plan_limits_for(config, duration_s),
+        noise_std=scenario.noise_std,
+        pixel_size=meas.pixel_size,
     )
 
 
@@ -198,7 +200,8 @@ def build_classical_ibvs(
     config = config or ControllerConfig()
     meas = scenario.measurements
     # the homography only (no plan: classical IBVS must not depend on a feasible plan)
-    dec = decompose_with_auxiliary(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary)
+    dec = decompose_with_auxiliary(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
+                                   noise_std=scenario.noise_std, pixel_size=meas.pixel_size)
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     n2 = meas.p_desired.size

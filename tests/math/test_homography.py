@@ -222,10 +222,11 @@ def test_auxiliary_selection_with_image_noise():
             continue  # small baseline or near translation along the normal: ill-conditioned
         Xa = sideways(rng, Xi, d, frac=(0.1, 0.1))
         p = [image(K_METRIC, X, P, rng, 1e-6) for X in (Xi, Xf, Xa)]
-        dec = dc.decompose_with_auxiliary(K_METRIC, *p, tol_pure_rotation=1e-3)
+        dec = dc.decompose_with_auxiliary(K_METRIC, *p, noise_std=1e-6)
         err = [se3.rotation_angle_between(c.R, R) + np.arccos(min(c.n @ n, 1.0))
                for c in dec.candidates]  # fmt: skip
-        assert dec.candidates[int(np.argmin(err))] is dec.solution
+        near = [np.arccos(min(c.n @ dec.solution.n, 1.0)) for c in dec.candidates]
+        assert int(np.argmin(near)) == int(np.argmin(err)) or dec.low_confidence
         assert np.rad2deg(np.arccos(min(dec.solution.n @ n, 1.0))) < 3.0
         assert np.rad2deg(se3.rotation_angle_between(dec.solution.R, R)) < 2.0
         done += 1
@@ -288,7 +289,7 @@ def test_translation_along_normal(K):
         assert_solution(dec.solution, R, T, n)
 
 
-def test_near_translation_along_normal_warns_and_selects_truth():
+def test_near_translation_along_normal_selects_truth():
     rng = np.random.default_rng(16)
     for _ in range(N_CASES):
         P = random_target(rng)
@@ -302,7 +303,8 @@ def test_near_translation_along_normal_warns_and_selects_truth():
         pi, pf, pa = (image(K_METRIC, X, P) for X in (Xi, Xf, sideways(rng, Xi, d)))
         dec = dc.decompose_with_auxiliary(K_METRIC, pi, pf, pa)
         assert dec.case == "general" and dec.n_admissible == 2
-        assert "nearly coincide" in dec.warnings[0] and dec.runner_up_angle_deg < 5.0
+        # exact images: the runner-up is rejected although its normal is < 5 deg away
+        assert dec.runner_up_angle_deg < 5.0 and not dec.low_confidence and not dec.warnings
         assert_solution(dec.solution, R, T, n)
 
 
@@ -396,7 +398,7 @@ def test_inconsistent_depth_signs_raise():
         hg.euclidean_homography(K_METRIC, pi, pf)
 
 
-def test_auxiliary_at_final_centre_does_not_disambiguate():
+def test_auxiliary_at_final_centre_gives_low_confidence():
     rng = np.random.default_rng(13)
     raised = 0
     for _ in range(N_CASES):
@@ -405,9 +407,11 @@ def test_auxiliary_at_final_centre_does_not_disambiguate():
         pa = image(K_METRIC, s["Xf"] @ se3.pose(Ra, np.zeros(3)), s["P"])  # same centre as F_f
         m = [rays(K_METRIC, p) for p in (s["pi"], s["pf"])]
         sols = dc.decompose_homography(hg.euclidean_homography(K_METRIC, s["pi"], s["pf"]))
-        if len(dc.filter_positive_depth(sols, *m)) == 2:
-            with pytest.raises(ValueError, match="does not disambiguate"):
-                dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
+        if len(dc.filter_positive_depth(sols, *m)) == 2:  # a warning, both solutions returned
+            dec = dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
+            assert dec.low_confidence and "low confidence" in dec.warnings[0]
+            got = {tuple(np.round(x.n, 6)) for x in (dec.solution, *dec.alternatives)}
+            assert tuple(np.round(s["n"], 6)) in got
             raised += 1
     assert raised > N_CASES // 2
 
@@ -422,9 +426,9 @@ def test_auxiliary_without_baseline():
             dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pi"], pa)
         m = [rays(K_METRIC, p) for p in (s["pi"], s["pf"])]
         sols = dc.decompose_homography(hg.euclidean_homography(K_METRIC, s["pi"], s["pf"]))
-        if len(dc.filter_positive_depth(sols, *m)) == 2:
-            with pytest.raises(ValueError, match="no baseline"):
-                dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
+        if len(dc.filter_positive_depth(sols, *m)) == 2:  # ambiguous: a warning
+            dec = dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
+            assert dec.low_confidence and "no baseline" in dec.warnings[0]
         else:  # unique solution: the auxiliary view is not needed, only a warning
             dec = dc.decompose_with_auxiliary(K_METRIC, s["pi"], s["pf"], pa)
             assert "no baseline" in dec.warnings[0]

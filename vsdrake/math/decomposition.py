@@ -10,10 +10,12 @@ true solution). A pure rotation leaves the normal unobservable: its solution has
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsdrake.math.disambiguation import FALSE_REFUSAL, choose_solution
 from vsdrake.math.homography import (
     _as_rays,
     _condition,
@@ -88,19 +90,28 @@ class HomographyDecomposition:
 
     Attributes
     ----------
-    solution : the chosen :class:`HomographySolution` (``R_fi``, ``t_fi/d_i``, ``n_i``).
-    H, H_aux : (3, 3) normalised Euclidean homographies i -> f and i -> a.
+    solution : the chosen :class:`HomographySolution` (``R_fi``, ``t_fi/d_i``, ``n_i``),
+        refined by the joint three-view fit (:mod:`vsdrake.math.refine`).
     case : one of :data:`CASES`: ``"general"``, ``"along_normal"`` (``tau`` parallel to
         ``n_i``), ``"pure_rotation"`` (``T = 0``, ``n_i`` from the auxiliary view), or
         ``"trivial"`` (``H = I``, the initial view is the desired one: ``R = I``, ``T = 0``).
-    normal_angle_deg : angle [deg] from the chosen normal to the closest admissible auxiliary
-        normal; NaN if not computed.
-    runner_up_angle_deg : the same for the best competing (i, f) solution; NaN if none.
+    H, H_aux : the refined homographies ``R + T n^T`` (i -> f, i -> a), ``sigma_2 = 1``.
+    normal_angle_deg : angle [deg] from the raw (unrefined) normal of the chosen (i, f)
+        solution to the closest raw (i, a) normal (diagnostic); NaN if not computed.
+    runner_up_angle_deg : the same for the other (i, f) solution; NaN if none.
     aux_rotation_deg : pure-rotation/trivial cases: rotation [deg] of the auxiliary solution
         that gave ``n_i`` (~0 for the assumed pure translation); NaN otherwise.
     n_admissible : number of (i, f) solutions passing :func:`filter_positive_depth`.
     candidates : those solutions. m_initial : (N, 3) rays of the initial image.
     warnings : notes for the user (never errors).
+    residual, runner_up_residual : RMS reprojection residual (over the 6N image coordinates)
+        of the best joint fit and of the best fit of another (i, f) solution (inf if none), in
+        ``residual_unit`` (``"px"`` when the pixel size is known, else ``"image units"``).
+    chi2, dof : the best fit's ``|r|^2 / noise_std^2`` and its degrees of freedom (4N - 14).
+    noise_std : noise level the decisions used [K's units]; noise_estimated : from the fit.
+    normal_std_deg : first-order 1-sigma bound of the refined normal's error [deg].
+    alternatives : solutions the data cannot reject (low confidence; the planner checks its
+        path under them too).
     """
 
     solution: HomographySolution
@@ -114,6 +125,27 @@ class HomographyDecomposition:
     candidates: tuple[HomographySolution, ...] = field(repr=False)
     m_initial: np.ndarray = field(repr=False)
     warnings: tuple[str, ...] = ()
+    residual: float = float("nan")
+    runner_up_residual: float = float("inf")
+    residual_unit: str = "image units"
+    chi2: float = float("nan")
+    dof: int = 0
+    noise_std: float = float("nan")
+    noise_estimated: bool = False
+    normal_std_deg: float = float("nan")
+    alternatives: tuple[HomographySolution, ...] = field(default=(), repr=False)
+
+    @property
+    def confidence(self) -> float:
+        """Residual ratio runner-up / best (inf: no runner-up, or an exact best fit)."""
+        if not self.residual > 0.0:
+            return float("inf")
+        return self.runner_up_residual / self.residual
+
+    @property
+    def low_confidence(self) -> bool:
+        """True if another solution fits the three views within the noise."""
+        return bool(self.alternatives)
 
     def scaled_depths(self, m_i: np.ndarray | None = None) -> np.ndarray:
         """(N,) ``Z_j^i / d_i`` (:func:`scaled_depths`); ``m_i`` defaults to ``m_initial``."""
@@ -229,73 +261,26 @@ def filter_positive_depth(
 # ------------------------------------------------------------ §2 selection by auxiliary view
 
 
-def _angles_deg(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """(k,) angle [deg] from each unit row of A to the closest row of B, ``2 asin(|a-b|/2)``."""
-    dist = np.sqrt(((A[:, None, :] - B[None, :, :]) ** 2).sum(axis=-1)).min(axis=1)
-    return np.rad2deg(2.0 * np.arcsin(np.minimum(dist / 2.0, 1.0)))
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle [deg] between unit vectors, ``2 asin(|a - b| / 2)``."""
+    return float(np.rad2deg(2.0 * np.arcsin(min(np.linalg.norm(a - b) / 2.0, 1.0))))
 
 
-def _pick(score: np.ndarray, floor: float) -> tuple[int, float, int, float, bool]:
-    """Best index and score, runner-up index and score (inf if none), and whether the
-    runner-up is clearly worse: ``runner >= max(floor, 2 * best)``."""
-    sc = score.tolist()
-    k = min(range(len(sc)), key=sc.__getitem__)
-    k2 = min((j for j in range(len(sc)) if j != k), key=sc.__getitem__, default=-1)
-    runner = sc[k2] if k2 >= 0 else float("inf")
-    return k, sc[k], k2, runner, runner >= max(floor, 2.0 * sc[k])
+def _start_set(case, Rs, Ts, Ns, m_src, m_dst, H):
+    """Admissible starting solutions ((R, T, n), ...) of one homography for the joint fit.
+
+    A pure rotation gives one start with an unknown normal; with noise, a near pure rotation
+    may have no admissible decomposition: it then starts as a pure rotation too."""
+    if case != "pure_rotation":
+        keep = _admissible(Rs, Ts, Ns, m_src, m_dst)
+        if np.any(keep):
+            return tuple(zip(Rs[keep], Ts[keep], Ns[keep], strict=True))
+    U, _, Vt = np.linalg.svd(H)
+    R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return ((R, np.zeros(3), np.zeros(3)),)
 
 
-_NAN = float("nan")
-_NO_BASELINE = (
-    "the auxiliary view has no baseline (it is a pure rotation of the initial view) and gives "
-    "no plane normal; take it after a sideways camera translation of 5-10% of the distance"
-)
-
-
-def _by_aux_normal(cands: tuple[HomographySolution, ...], aux, amax: float):
-    """General case: the (i, f) solution whose normal best matches an auxiliary one."""
-    if aux is None:
-        if len(cands) > 1:
-            raise ValueError(f"{len(cands)} admissible solutions for H_if, and {_NO_BASELINE}")
-        return cands[0], _NAN, _NAN, _NAN, (_NO_BASELINE,)
-    Ns = np.stack([c.n for c in cands])
-    k, angle, k2, runner, clear = _pick(_angles_deg(Ns, aux[1]), amax)
-    if len(cands) == 1:
-        w = f"the auxiliary view disagrees with the unique solution's normal by {angle:.3g} deg"
-        return cands[0], angle, _NAN, _NAN, (w,) if angle >= amax else ()
-    if angle >= amax:
-        raise ValueError(
-            f"the auxiliary view confirms no solution: best normal match {angle:.3g} deg >= "
-            f"{amax:g} deg (noise, or the views are inconsistent)"
-        )
-    if clear:
-        return cands[k], angle, runner, _NAN, ()
-    spread = float(_angles_deg(Ns[k : k + 1], Ns[k2 : k2 + 1])[0])
-    if spread >= amax:
-        raise ValueError(
-            f"the auxiliary view does not disambiguate the decomposition: normal matches "
-            f"{angle:.3g} deg (best) and {runner:.3g} deg (runner-up); e.g. its camera centre "
-            "equals, or is close to, the final one"
-        )
-    w = f"the admissible solutions nearly coincide (normals {spread:.3g} deg apart)"
-    return cands[k], angle, runner, _NAN, (w,)
-
-
-def _by_aux_translation(R: np.ndarray, aux, amax: float, case: str):
-    """Pure rotation: ``n_i`` from the auxiliary solution with the smallest rotation."""
-    if aux is None:
-        raise ValueError(f"H_if is a pure rotation ({case}), and {_NO_BASELINE}")
-    Ra, Na = aux
-    rot = np.arctan2(np.linalg.norm(vee(Ra), axis=-1), (np.trace(Ra, 0, 1, 2) - 1.0) / 2.0)
-    l, best, _, runner, clear = _pick(np.rad2deg(rot), 0.0)
-    if best >= amax or not clear:
-        raise ValueError(
-            f"H_if is a pure rotation ({case}), so n_i must come from the auxiliary view, "
-            "assumed to be a pure translation of the initial camera; but its admissible "
-            f"solutions rotate by {best:.3g} and {runner:.3g} deg (limit {amax:g} deg)"
-        )
-    w = f"n_i from the auxiliary view, assumed a pure translation (its rotation: {best:.3g} deg)"
-    return HomographySolution(R, np.zeros(3), Na[l]), _NAN, _NAN, best, (w,)
+_DEPRECATED = ("tol_pure_rotation", "max_normal_angle_deg")
 
 
 def decompose_with_auxiliary(
@@ -304,66 +289,89 @@ def decompose_with_auxiliary(
     p_desired: np.ndarray,
     p_auxiliary: np.ndarray,
     *,
-    tol_pure_rotation: float = 1e-6,
-    max_normal_angle_deg: float = 5.0,
+    noise_std: float | None = None,
+    pixel_size: float | None = None,
+    false_refusal: float = FALSE_REFUSAL,
+    tol_pure_rotation: float | None = None,
+    max_normal_angle_deg: float | None = None,
 ) -> HomographyDecomposition:
     """``R_fi``, ``t_fi/d_i`` and ``n_i`` from the initial, desired and auxiliary images.
 
     ``H_if`` and ``H_ia`` are estimated as in :func:`euclidean_homography`, decomposed and
     filtered (:func:`filter_positive_depth`, all points in both views). Both are written in
-    ``F_i``, so the true ``n_i`` is in both sets: ``(k*, l*) = argmin ||N_k - N'_l||`` is
-    accepted if its angle is below ``max_normal_angle_deg`` and the best other (i, f)
-    solution's is at least ``max(max_normal_angle_deg, 2 * best)``, or if the two (i, f)
-    normals are themselves closer than ``max_normal_angle_deg`` (they nearly coincide near a
-    translation along the normal; warning). A unique admissible (i, f) solution is taken as is.
+    ``F_i``, so the true ``n_i`` is in both sets: every admissible (i, f) solution is refined
+    jointly with every admissible (i, a) solution by a small bundle adjustment on the three
+    images (:mod:`vsdrake.math.refine`: shared normal, both motions, the initial points), and
+    the smallest residual wins; the refined ``R, T, n`` are returned. All decisions (which
+    solution, low confidence, trivial / pure rotation / along the normal, inconsistent views)
+    are chi-square tests against the image noise, see :mod:`vsdrake.math.disambiguation`.
 
-    Pure rotation (see :func:`decompose_homography`; ``"trivial"`` if also ``max|H - I| <
-    tol_pure_rotation``): ``R_fi`` = closest rotation to ``H`` (``I`` if trivial), ``T = 0``,
-    and ``n_i`` from the admissible (i, a) solution with the smallest rotation. This **assumes
-    that the auxiliary view is a pure translation of the initial camera**: that rotation must
-    be below ``max_normal_angle_deg`` and half the runner-up's.
+    Pure rotation and trivial (``R = I``) tasks: ``T = 0`` and ``n_i`` from the auxiliary
+    view, which is **assumed to be a pure translation of the initial camera** (of its two
+    solutions, the one whose rotation the noise cannot reject).
 
     Parameters
     ----------
     K : (3, 3) intrinsics.
     p_initial, p_desired, p_auxiliary : (N, 2) image points of views i, f, a in K's
         coordinates (N >= 4, same order, no three collinear).
-    tol_pure_rotation : singular-value tolerance (~1e-3 with noisy images).
-    max_normal_angle_deg : acceptance threshold [deg], see above.
+    noise_std : standard deviation of the image noise in K's image units (e.g.
+        ``camera.noise_px * camera.pixel_size``); 0 for exact images (a round-off floor is
+        used); None: estimated from the residual of the joint fit.
+    pixel_size : size of one pixel in K's units, for residuals in pixels (None: K's units).
+    false_refusal : probability of refusing consistent views (chi-square test).
+    tol_pure_rotation, max_normal_angle_deg : deprecated and ignored (the fixed thresholds
+        they set are replaced by the tests above); passing them warns.
 
     Raises
     ------
     ValueError
         Invalid input (shapes, NaN/inf, ``K``, collinear or repeated points, inconsistent
-        depth signs), no admissible solution, or an auxiliary view that does not disambiguate
-        (e.g. its centre equals the final one, or it has no baseline when one is needed).
+        depth signs), no admissible solution, views inconsistent beyond the noise, or a
+        plane normal that no view determines.
     """
+    for name, value in zip(_DEPRECATED, (tol_pure_rotation, max_normal_angle_deg), strict=True):
+        if value is not None:
+            warnings.warn(
+                f"decompose_with_auxiliary: {name} is deprecated and ignored (decisions are "
+                "tests against noise_std)", DeprecationWarning, stacklevel=3,
+            )  # fmt: skip
+    if noise_std is not None and not (np.isfinite(noise_std) and noise_std >= 0.0):
+        raise ValueError(f"noise_std: must be a finite number >= 0, got {noise_std}")
     names = ("p_initial", "p_desired", "p_auxiliary")
-    m2 = normalize(validate_intrinsics(K), _points(names, p_initial, p_desired, p_auxiliary))
+    pts = _points(names, p_initial, p_desired, p_auxiliary)
+    m2 = normalize(validate_intrinsics(K), pts)
     m = _rays(m2)
     Hs, Us, ss, Vts = _normalise(_dlt(*_condition(m2, names)), m, ("H_if", "H_ia"))
-    tol, amax = tol_pure_rotation, max_normal_angle_deg
-    (case, Rs, Ts, Ns), (case_a, Ra, Ta, Na) = _decompose(Hs, Us, ss, Vts, tol)
-    aux = None  # admissible (R', N') of H_ia, if it has a baseline
-    if case_a != "pure_rotation":
-        keep = _admissible(Ra, Ta, Na, m[0], m[2])
-        if not np.any(keep):
-            raise ValueError("H_ia: no decomposition passes the positive-depth tests")
-        aux = Ra[keep], Na[keep]
-    if case == "pure_rotation":
-        if float(np.abs(Hs[0] - np.eye(3)).max()) < tol:
-            case, Rs = "trivial", np.eye(3)[None]
-        result = _by_aux_translation(Rs[0], aux, amax, case)
-        cands = (HomographySolution(Rs[0], np.zeros(3), NORMAL_UNKNOWN),)
-    else:
-        keep = _admissible(Rs, Ts, Ns, m[0], m[1])
-        cands = _solutions(Rs[keep], Ts[keep], Ns[keep])
-        if not cands:
-            raise ValueError("H_if: no decomposition passes the positive-depth tests")
-        result = _by_aux_normal(cands, aux, amax)
-    sol, angle, runner, aux_rot, warns = result
+    (case, Rs, Ts, Ns), (case_a, Ra, Ta, Na) = _decompose(Hs, Us, ss, Vts, 1e-12)
+    f_set = _start_set(case, Rs, Ts, Ns, m[0], m[1], Hs[0])
+    a_set = _start_set(case_a, Ra, Ta, Na, m[0], m[2], Hs[1])
+    ch = choose_solution(K, pts, Hs[1], f_set, a_set, noise_std=noise_std,
+                         pixel_size=pixel_size, false_refusal=false_refusal)  # fmt: skip
+    sol = HomographySolution(ch.R, ch.T, ch.n)
+    cands = tuple(HomographySolution(R, T, n) if np.any(n) else
+                  HomographySolution(R, T, NORMAL_UNKNOWN) for R, T, n in f_set)  # fmt: skip
+    angle = runner = aux_rot = float("nan")
+    a_normals = [na for _, _, na in a_set if np.any(na)]
+    if ch.k >= 0 and np.any(f_set[0][2]) and a_normals:  # raw start closest to the result
+        k = min(range(len(f_set)), key=lambda j: _angle_deg(f_set[j][2], ch.n))
+        angle = min(_angle_deg(f_set[k][2], na) for na in a_normals)
+        if len(f_set) > 1:
+            runner = min(_angle_deg(f_set[1 - k][2], na) for na in a_normals)
+    if ch.k < 0:
+        tr = (np.trace(ch.R_a) - 1.0) / 2.0
+        aux_rot = float(np.rad2deg(np.arctan2(np.linalg.norm(vee(ch.R_a)), tr)))
+    scale = pixel_size or 1.0
+    n_res = 6 * m.shape[1]
     return HomographyDecomposition(
-        solution=sol, H=Hs[0], H_aux=Hs[1], case=case, normal_angle_deg=angle,
-        runner_up_angle_deg=runner, aux_rotation_deg=aux_rot, n_admissible=len(cands),
-        candidates=cands, m_initial=m[0], warnings=warns,
+        solution=sol, H=ch.R + np.outer(ch.T, ch.n), H_aux=ch.R_a + np.outer(ch.T_a, ch.n),
+        case=ch.case, normal_angle_deg=angle, runner_up_angle_deg=runner,
+        aux_rotation_deg=aux_rot, n_admissible=len(cands), candidates=cands, m_initial=m[0],
+        warnings=ch.warnings,
+        residual=float(np.sqrt(ch.cost / n_res)) / scale,
+        runner_up_residual=float(np.sqrt(ch.runner_up_cost / n_res)) / scale,
+        residual_unit="px" if pixel_size else "image units",
+        chi2=ch.cost / ch.sigma**2, dof=ch.dof, noise_std=ch.sigma,
+        noise_estimated=ch.sigma_estimated, normal_std_deg=ch.normal_std_deg,
+        alternatives=tuple(HomographySolution(*a) for a in ch.alternatives),
     )  # fmt: skip

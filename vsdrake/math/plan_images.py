@@ -7,10 +7,12 @@ and map it to the image.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .decomposition import HomographyDecomposition, decompose_with_auxiliary
-from .planning import ImagePlan, PlanLimits, plan_image_trajectory
+from .planning import ImagePlan, PlanLimits, PlanningError, plan_image_trajectory
 
 __all__ = ["plan_from_images"]
 
@@ -24,8 +26,10 @@ def plan_from_images(
     image_bounds: np.ndarray | None = None,
     limits: PlanLimits | None = None,
     policy: str = "margin",
-    tol_pure_rotation: float = 1e-6,
-    max_normal_angle_deg: float = 5.0,
+    noise_std: float | None = None,
+    pixel_size: float | None = None,
+    tol_pure_rotation: float | None = None,
+    max_normal_angle_deg: float | None = None,
 ) -> tuple[ImagePlan, HomographyDecomposition]:
     """Plan the reference image trajectory from the initial, desired and auxiliary images.
 
@@ -36,7 +40,14 @@ def plan_from_images(
     image_bounds : (2, 2) image bounds, or None to skip the image-margin preference.
     limits : velocity bounds and timing (:class:`~vsdrake.math.planning.PlanLimits`).
     policy : candidate choice, ``"margin"`` or ``"paper"`` (see ``plan_image_trajectory``).
-    tol_pure_rotation, max_normal_angle_deg : homography decomposition tolerances.
+    noise_std : image noise std in K's units (0: exact images; None: estimated), for the
+        statistical decisions of ``decompose_with_auxiliary``; pixel_size : one pixel in K's
+        units (residuals in the warnings in pixels).
+    tol_pure_rotation, max_normal_angle_deg : deprecated and ignored.
+
+    When the decomposition has low confidence (another solution fits within the noise), the
+    plan prefers a path family that is feasible under every such solution (planned under the
+    chosen one; a warning says so, or says that none is).
 
     Returns
     -------
@@ -55,22 +66,43 @@ def plan_from_images(
         p_initial,
         p_desired,
         p_auxiliary,
+        noise_std=noise_std,
+        pixel_size=pixel_size,
         tol_pure_rotation=tol_pure_rotation,
         max_normal_angle_deg=max_normal_angle_deg,
     )
-    sol = dec.solution
-    plan = plan_image_trajectory(
-        K,
-        dec.m_initial,
-        sol.R_if,
-        sol.tau,
-        sol.n,
-        image_bounds=image_bounds,
-        limits=limits,
-        policy=policy,
-    )
-    if dec.warnings:
-        from dataclasses import replace
 
-        plan = replace(plan, warnings=tuple(dec.warnings) + plan.warnings)
+    def plan_under(sol, families=None):
+        kw = {} if families is None else {"families": families}
+        return plan_image_trajectory(
+            K, dec.m_initial, sol.R_if, sol.tau, sol.n, image_bounds=image_bounds,
+            limits=limits, policy=policy, **kw,
+        )  # fmt: skip
+
+    plan = plan_under(dec.solution)
+    notes = list(dec.warnings)
+    if dec.alternatives:
+        plan, note = _feasible_for_all(plan, dec, plan_under)
+        notes.append(note)
+    if notes:
+        plan = replace(plan, warnings=tuple(notes) + plan.warnings)
     return plan, dec
+
+
+def _feasible_for_all(plan: ImagePlan, dec: HomographyDecomposition, plan_under):
+    """Re-plan among the path families feasible under the chosen solution and every
+    alternative (planned under the chosen one), if some are; with a note."""
+    ok = {r.family for r in plan.candidates if r.feasible and r.image_margin >= 0.0}
+    for alt in dec.alternatives:
+        try:
+            rep = plan_under(alt).candidates
+        except PlanningError:
+            rep = ()
+        ok &= {r.family for r in rep if r.feasible and r.image_margin >= 0.0}
+    if not ok:
+        return plan, ("no path family is feasible (inside the image) under both homography "
+                      f"solutions; planned under the best one ({plan.variant})")  # fmt: skip
+    if plan.variant in ok:
+        return plan, f"the path ({plan.variant}) is feasible under both homography solutions"
+    plan = plan_under(dec.solution, tuple(r.family for r in plan.candidates if r.family in ok))
+    return plan, f"path {plan.variant} chosen: feasible under both homography solutions"

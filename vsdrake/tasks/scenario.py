@@ -27,6 +27,7 @@ class Measurements:
     K : (3, 3) intrinsics the planner and controller believe (may differ from the true ones).
     p_initial, p_desired, p_auxiliary : (N, 2) images of the target (image coordinates).
     image_bounds : (2, 2) ``[[u_min, u_max], [v_min, v_max]]``.
+    pixel_size : one pixel in K's units if the camera gives it (messages in pixels), else None.
     """
 
     K: np.ndarray
@@ -34,6 +35,7 @@ class Measurements:
     p_desired: np.ndarray
     p_auxiliary: np.ndarray
     image_bounds: np.ndarray
+    pixel_size: float | None = None
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,8 @@ def scenario_from_task(
             views.append(_image(K_true, X_OC, suite.points_O, noise_std, rng))
         except ValueError as err:
             raise ValueError(f"task {task.name!r}: {label} view: {err}") from None
-    meas = Measurements(K_hat, *views, np.asarray(camera.image_bounds, dtype=float))
+    meas = Measurements(K_hat, *views, np.asarray(camera.image_bounds, dtype=float),
+                        pixel_size=camera.pixel_size)
     return Scenario(
         name=task.name,
         K_true=K_true,
