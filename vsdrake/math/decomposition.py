@@ -346,7 +346,7 @@ def decompose_with_auxiliary(
     (case, Rs, Ts, Ns), (case_a, Ra, Ta, Na) = _decompose(Hs, Us, ss, Vts, 1e-12)
     f_set = _start_set(case, Rs, Ts, Ns, m[0], m[1], Hs[0])
     a_set = _start_set(case_a, Ra, Ta, Na, m[0], m[2], Hs[1])
-    ch = choose_solution(K, pts, Hs[1], f_set, a_set, noise_std=noise_std,
+    ch = choose_solution(K, pts, Hs[0], Hs[1], f_set, a_set, noise_std=noise_std,
                          pixel_size=pixel_size, false_refusal=false_refusal)  # fmt: skip
     sol = HomographySolution(ch.R, ch.T, ch.n)
     cands = tuple(HomographySolution(R, T, n) if np.any(n) else

@@ -19,7 +19,7 @@ three-view fit of :mod:`vsdrake.math.refine` (``dof = 4N - 14`` residual degrees
   model is refitted with those parameters fixed.
 
 ``sigma``: the caller's ``noise_std`` floored at :data:`NOISE_FLOOR_REL` times the mean focal
-length (round-off: 1e-6 px at f = 1000 px), or, when ``noise_std`` is None, estimated as
+length (round-off: 1e-9 px at f = 1000 px), or, when ``noise_std`` is None, estimated as
 ``sqrt(|r_best|^2 / dof)`` (same floor); the views are then refused only if that estimate
 exceeds :data:`MAX_UNKNOWN_NOISE_REL` times the focal length.
 
@@ -32,18 +32,19 @@ eigenvalue of ``Sigma_n``). ``J^T J`` grows with the parallax: roughly ``sigma_n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from vsdrake.math import refine as rf
-from vsdrake.math.se3 import vee
 from vsdrake.math.stats import chi2_ppf_upper
 
 __all__ = [
     "FALSE_REFUSAL",
     "AMBIGUITY_LEVEL",
     "MODEL_LEVEL",
+    "AUX_TRANSLATION_LEVEL",
     "NOISE_FLOOR_REL",
     "MAX_UNKNOWN_NOISE_REL",
     "JointChoice",
@@ -53,7 +54,10 @@ __all__ = [
 FALSE_REFUSAL = 1e-6  #: probability of refusing consistent views (chi-square test)
 AMBIGUITY_LEVEL = 1e-3  #: runner-up rejected when its chi2 is beyond this upper quantile
 MODEL_LEVEL = 1e-3  #: restricted models (trivial, pure rotation, ...) kept unless rejected here
-NOISE_FLOOR_REL = 1e-9  #: noise floor relative to the focal length (round-off)
+#: the auxiliary view is a pure translation by construction (``auxiliary_offset_C``): that
+#: model is dropped for a free auxiliary rotation only when rejected at this level
+AUX_TRANSLATION_LEVEL = 1e-6
+NOISE_FLOOR_REL = 1e-12  #: noise floor relative to the focal length (round-off)
 MAX_UNKNOWN_NOISE_REL = 5e-3  #: noise not given: refuse if the estimate exceeds this x focal
 _MOTION = np.s_[2:8]
 
@@ -119,9 +123,86 @@ def _fmt(x: float, unit_scale: float) -> str:
     return f"{x / unit_scale:.3g}"
 
 
+def _fit(K, Kinv, p_obs, starts, sigma, free, stop):
+    """Refine starts ((n, R_f, T_f, R_a, T_a), ...): the fit and its costs (inf where a
+    refined solution puts a point behind a camera)."""
+    x0 = [np.array(x) for x in zip(*starts, strict=True)]
+    fit = rf.refine_joint(K, p_obs, *x0, sigma=sigma, free=free, stop_chi2=stop)
+    return fit, np.where(_admissible_fit(fit, Kinv), fit.cost, np.inf)
+
+
+def _full_starts(f_cands, a_cands, H_a, p_obs, K, sigma, thr):
+    """(i, f) x (i, a) starting pairs of the full model (per (i, f) start, only the (i, a)
+    starts that fit nearly as well as its best one), and their (i, f) labels."""
+    pairs, starts = [], []
+    for k, (Rf, Tf, nf) in enumerate(f_cands):
+        for Ra, _, na in a_cands:
+            nn = nf if np.any(nf) else na
+            if np.any(nn):
+                pairs.append(k)
+                starts.append((nn, Rf, Tf if np.any(nf) else np.zeros(3), Ra, (H_a - Ra) @ nn))
+    if not starts:
+        return [], []
+    x0 = [np.array(x) for x in zip(*starts, strict=True)]
+    r0 = rf.joint_residuals(K, p_obs, *x0, np.repeat(p_obs[0][None], len(starts), 0))
+    c0 = np.einsum("pi,pi->p", r0.reshape(len(starts), -1), r0.reshape(len(starts), -1))
+    cmin = {k: min(c0[j] for j in range(len(pairs)) if pairs[j] == k) for k in pairs}
+    keep = [j for j, k in enumerate(pairs)
+            if c0[j] <= max(10.0 * cmin[k], cmin[k] + 10.0 * thr * sigma**2)]  # fmt: skip
+    return [starts[j] for j in keep], [pairs[j] for j in keep]
+
+
+def _motion_for_normal(H: np.ndarray, n: np.ndarray):
+    """``(R, T)`` minimising ``|H - R - T n^T|_F`` for a given unit normal ``n``: ``R`` the
+    proper Procrustes rotation of ``H (I - n n^T)``, ``T = (H - R) n``."""
+    U, _, Vt = np.linalg.svd(H - np.outer(H @ n, n))
+    R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return R, (H - R) @ n
+
+
+def _translation_starts(f_cands, H_f, H_a, m_i, m_a):
+    """Starts of the model with a purely translated auxiliary view (``R_a = I``): one per
+    (i, f) solution with a normal, and one from the auxiliary view alone
+    (:func:`_translation_normal`) with the (i, f) motion that best fits ``H_f`` for that
+    normal (:func:`_motion_for_normal`)."""
+    starts = []
+    for Rf, Tf, nf in f_cands:
+        if np.any(nf):
+            starts.append((nf, Rf, Tf, np.eye(3), (H_a - np.eye(3)) @ nf))
+    aux = _translation_normal(m_i, m_a)
+    if aux is not None:
+        starts.append((aux[0], *_motion_for_normal(H_f, aux[0]), np.eye(3), aux[1]))
+    return starts
+
+
+def _translation_normal(m_i: np.ndarray, m_a: np.ndarray):
+    """``(n, T_a)`` from a purely translated view alone (linear, in the image), or None.
+
+    ``m_a ∝ m_i + T s_j`` with ``s_j = n^T m_j`` (``d_i = 1``): ``T`` is the null vector of
+    the rows ``(m_i x m_a)^T`` (the epipole), each ``s_j`` the 1-D least-squares solution of
+    ``m_a (1 + T_z s) = m_i + T s`` (x and y rows), and ``n = u / |u|``, ``T_a = |u| T`` with
+    ``u`` the least-squares solution of ``u^T m_j = s_j``; ``T``'s sign makes ``s > 0``."""
+    c = m_i[:, [1, 2, 0]] * m_a[:, [2, 0, 1]] - m_i[:, [2, 0, 1]] * m_a[:, [1, 2, 0]]
+    T = np.linalg.eigh(c.T @ c)[1][:, 0]
+    a = m_a[:, :2] * T[2] - T[:2]
+    b = m_i[:, :2] - m_a[:, :2]
+    den = np.einsum("ij,ij->i", a, a)
+    if not np.all(den > 0.0):
+        return None
+    sj = np.einsum("ij,ij->i", a, b) / den
+    if np.all(sj < 0.0):
+        sj, T = -sj, -T
+    if not np.all(sj > 0.0):
+        return None
+    u = np.linalg.solve(m_i.T @ m_i, m_i.T @ sj)
+    nu = float(np.linalg.norm(u))
+    return (u / nu, nu * T) if nu > 0.0 else None
+
+
 def choose_solution(
     K: np.ndarray,
     p_obs: np.ndarray,
+    H_f: np.ndarray,
     H_a: np.ndarray,
     f_cands: tuple,
     a_cands: tuple,
@@ -130,12 +211,18 @@ def choose_solution(
     pixel_size: float | None = None,
     false_refusal: float = FALSE_REFUSAL,
 ) -> JointChoice:
-    """Refine every (i, f) x (i, a) candidate pair jointly and decide (module docstring).
+    """Refine the candidate solutions jointly with the auxiliary view and decide (module doc).
+
+    First with the auxiliary view modelled as a pure translation of the initial camera
+    (``R_a = I``, 3 more residual dof; one start per (i, f) solution and one from the
+    auxiliary view alone); if the data reject that model (chi-square at
+    :data:`AUX_TRANSLATION_LEVEL`), with a free auxiliary rotation (every (i, f) x (i, a)
+    pair).
 
     Parameters
     ----------
     K : (3, 3). p_obs : (3, N, 2) initial, desired, auxiliary images (K's units).
-    H_a : (3, 3) normalised Euclidean homography i -> a (starts the auxiliary translation).
+    H_f, H_a : (3, 3) normalised Euclidean homographies i -> f and i -> a (starts).
     f_cands, a_cands : ((R, T, n), ...) admissible decompositions of ``H_if`` and ``H_ia``;
         ``n`` all zeros for a pure-rotation solution (normal unknown).
     noise_std : image noise std [K's units], or None to estimate it.
@@ -151,40 +238,40 @@ def choose_solution(
     K = np.asarray(K, float)
     Kinv = np.linalg.inv(K)
     N = p_obs.shape[1]
-    dof = 4 * N - 14
+    m_i, m_a = (p @ Kinv[:, :2].T + Kinv[:, 2] for p in (p_obs[0], p_obs[2]))
+    npar = rf.N_MOTION_PARAMS + 2 * N
     floor = NOISE_FLOOR_REL * 0.5 * (abs(K[0, 0]) + abs(K[1, 1]))
     given = noise_std is not None
     sigma = max(float(noise_std), floor) if given else floor
     unit, uname = (pixel_size, "px") if pixel_size else (1.0, "image units (K's)")
-    pairs = [(k, l) for k in range(len(f_cands)) for l in range(len(a_cands))]
-    n0, Rf0, Tf0, Ra0, Ta0 = [], [], [], [], []
-    for k, l in pairs:
-        Rf, Tf, nf = f_cands[k]
-        Ra, _, na = a_cands[l]
-        nn = nf if np.any(nf) else na
-        if not np.any(nn):
+    dof_f, dof_t = 4 * N - 14, 4 * N - 11
+    thr_t = chi2_ppf_upper(AUX_TRANSLATION_LEVEL, dof_t)
+    free_t = np.ones(npar, bool)
+    free_t[rf.IDX_THETA_A] = False
+    starts = _translation_starts(f_cands, H_f, H_a, m_i, m_a)
+    labels = list(range(len(starts)))  # fits are told apart by their parameters
+    model = None
+    if starts:
+        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 1e4 * thr_t)
+        c = float(cost.min())
+        if given or c <= thr_t * floor**2:
+            if c <= thr_t * sigma**2:
+                model = (fit, cost, labels, dof_t, free_t)
+        else:  # noise unknown: test against the noise the free model estimates
+            full = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar)
+            if full is not None and c * dof_f <= thr_t * max(float(full[1].min()), 0.0):
+                model = (fit, cost, labels, dof_t, free_t)
+    translated = model is not None
+    if model is None:
+        model = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar)
+        if model is None:
             raise ValueError(
                 "the initial and desired views differ by a pure rotation and the auxiliary view "
                 "has no baseline (it is a pure rotation of the initial view): no view gives the "
                 "plane normal; take it after a sideways camera translation of 5-10% of the "
                 "distance"
             )
-        n0.append(nn)
-        Rf0.append(Rf)
-        Tf0.append(Tf if np.any(nf) else np.zeros(3))
-        Ra0.append(Ra)
-        Ta0.append((H_a - Ra) @ nn)  # least-squares T_a for this normal
-    thr_ref = chi2_ppf_upper(false_refusal, dof)
-    x0 = [np.array(x) for x in (n0, Rf0, Tf0, Ra0, Ta0)]
-    r0 = rf.joint_residuals(K, p_obs, *x0, np.repeat(p_obs[0][None], len(pairs), 0))
-    c0 = np.einsum("pi,pi->p", r0.reshape(len(pairs), -1), r0.reshape(len(pairs), -1))
-    # per (i, f) start, keep the (i, a) starts that fit nearly as well as its best one
-    cmin = {k: min(c0[j] for j in range(len(pairs)) if pairs[j][0] == k) for k, _ in pairs}
-    keep = [j for j, (k, _) in enumerate(pairs)
-            if c0[j] <= max(10.0 * cmin[k], cmin[k] + 10.0 * thr_ref * sigma**2)]  # fmt: skip
-    pairs = [pairs[j] for j in keep]
-    fit = rf.refine_joint(K, p_obs, *(x[keep] for x in x0), sigma=sigma, stop_chi2=1e4 * thr_ref)
-    cost = np.where(_admissible_fit(fit, Kinv), fit.cost, np.inf)
+    fit, cost, labels, dof, free = model
     if not np.any(np.isfinite(cost)):
         raise ValueError("no joint solution of the three views has positive depths in all views")
     best = int(np.argmin(cost))
@@ -193,6 +280,7 @@ def choose_solution(
         sigma = max(floor, float(np.sqrt(c_best / dof)))
     S = sigma**2 * fit.cov[best]
     res_best = np.sqrt(c_best / (6 * N))
+    thr_ref = chi2_ppf_upper(false_refusal, dof)
     if given and c_best / sigma**2 > thr_ref:
         raise ValueError(
             f"the three views are inconsistent beyond the image noise: RMS reprojection "
@@ -209,9 +297,7 @@ def choose_solution(
             f"{_fmt(sigma, unit)} {uname} exceeds {MAX_UNKNOWN_NOISE_REL:g} x the focal length)"
         )
     warns = []
-    a_has = bool(np.any(a_cands[pairs[best][1]][2]))
     aux_baseline = _wald(fit.T_a[best], S[rf.IDX_T_A, rf.IDX_T_A]) > chi2_ppf_upper(MODEL_LEVEL, 3)
-    aux_baseline = aux_baseline and a_has
     x6 = np.concatenate([_log(fit.R_f[best]), fit.T_f[best]])
     case = "general"
     if _wald(x6, S[_MOTION, _MOTION]) <= chi2_ppf_upper(MODEL_LEVEL, 6):
@@ -219,8 +305,14 @@ def choose_solution(
     elif _wald(fit.T_f[best], S[rf.IDX_T_F, rf.IDX_T_F]) <= chi2_ppf_upper(MODEL_LEVEL, 3):
         case = "pure_rotation"
     if case != "general":
-        return _rotation_case(K, p_obs, fit, best, pairs, a_cands, case, sigma, given, dof,
-                              c_best, aux_baseline, unit, uname)  # fmt: skip
+        if not aux_baseline or not translated:
+            why = ("has no baseline (it is a pure rotation of the initial view) and gives no "
+                   "plane normal; take it after a sideways camera translation of 5-10% of the "
+                   "distance") if not aux_baseline else (
+                   "is assumed to be a pure translation of the initial camera to give n_i, but "
+                   "its rotation is significant for the image noise")  # fmt: skip
+            raise ValueError(f"H_if is a pure rotation ({case}), and the auxiliary view {why}")
+        return _rotation_case(K, Kinv, p_obs, fit, best, case, sigma, given, dof, free)
     n, R, T = fit.n[best], fit.R_f[best], fit.T_f[best]
     tau = -R.T @ T
     B = fit.B[best]
@@ -230,33 +322,47 @@ def choose_solution(
     Jw[:, rf.IDX_T_F] = -B.T @ R.T
     if _wald(B.T @ tau, Jw @ S @ Jw.T) <= chi2_ppf_upper(MODEL_LEVEL, 2):
         case = "along_normal"
-    k_best = pairs[best][0]
-    others = [j for j in range(len(pairs)) if pairs[j][0] != k_best and np.isfinite(cost[j])]
+
+    def same(j):  # both fits are the same solution (within one standard deviation)
+        d = np.concatenate([B.T @ fit.n[j], _log(R.T @ fit.R_f[j]), fit.T_f[j] - T])
+        return _wald(d, S[:8, :8]) < 1.0
+
+    order = sorted((j for j in range(len(labels)) if labels[j] != labels[best]),
+                   key=lambda j: cost[j])  # fmt: skip
+    run = next((j for j in order if np.isfinite(cost[j]) and not same(j)), None)
     alternatives, c_run = (), np.inf
-    if others:
-        run = min(others, key=lambda j: cost[j])
-        d = np.concatenate([B.T @ fit.n[run], _log(R.T @ fit.R_f[run]), fit.T_f[run] - T])
-        same = _wald(d, S[:8, :8]) < 1.0
-        if not same:
-            c_run = float(cost[run])
-            ratio = np.sqrt(c_run / c_best) if c_best > 0.0 else np.inf
-            gap = np.rad2deg(np.arccos(np.clip(fit.n[run] @ n, -1.0, 1.0)))
-            if c_run / sigma**2 <= chi2_ppf_upper(AMBIGUITY_LEVEL, dof):
-                alternatives = ((fit.R_f[run], fit.T_f[run], fit.n[run]),)
-                warns.append(
-                    f"low confidence in the homography solution: the runner-up fits the three "
-                    f"views nearly as well (RMS residuals {_fmt(res_best, unit)} and "
-                    f"{_fmt(np.sqrt(c_run / (6 * N)), unit)} {uname}, ratio {ratio:.3g}; "
-                    f"normals {gap:.3g} deg apart)"
-                    + ("" if aux_baseline else "; the auxiliary view has no baseline")
-                )
+    if run is not None:
+        c_run = float(cost[run])
+        ratio = np.sqrt(c_run / c_best) if c_best > 0.0 else np.inf
+        gap = np.rad2deg(np.arccos(np.clip(fit.n[run] @ n, -1.0, 1.0)))
+        if c_run / sigma**2 <= chi2_ppf_upper(AMBIGUITY_LEVEL, dof):
+            alternatives = ((fit.R_f[run], fit.T_f[run], fit.n[run]),)
+            warns.append(
+                f"low confidence in the homography solution: the runner-up fits the three "
+                f"views nearly as well (RMS residuals {_fmt(res_best, unit)} and "
+                f"{_fmt(np.sqrt(c_run / (6 * N)), unit)} {uname}, ratio {ratio:.3g}; "
+                f"normals {gap:.3g} deg apart)"
+                + ("" if aux_baseline else "; the auxiliary view has no baseline")
+            )
     if len(f_cands) > 1 and not aux_baseline and not alternatives:
         warns.append("the auxiliary view has no significant baseline")
     elif len(f_cands) == 1 and not aux_baseline:
         warns.append("the auxiliary view has no baseline (not needed: the solution is unique)")
-    return JointChoice(case, R, T, n, fit.R_a[best], fit.T_a[best], alternatives, *pairs[best],
-                       c_best, c_run, dof, sigma, not given, _normal_std_deg(S), aux_baseline,
-                       tuple(warns))  # fmt: skip
+    return JointChoice(case, R, T, n, fit.R_a[best], fit.T_a[best], alternatives,
+                       labels[best], -1, c_best, c_run, dof, sigma, not given,
+                       _normal_std_deg(S), aux_baseline, tuple(warns))  # fmt: skip
+
+
+def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar):
+    """The model with a free auxiliary rotation: (fit, cost, labels, dof, free) or None."""
+    dof = 4 * p_obs.shape[1] - 14
+    thr = chi2_ppf_upper(FALSE_REFUSAL, dof)
+    starts, labels = _full_starts(f_cands, a_cands, H_a, p_obs, K, sigma, thr)
+    if not starts:
+        return None
+    free = np.ones(npar, bool)
+    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, 1e4 * thr)
+    return fit, cost, labels, dof, free
 
 
 def _normal_std_deg(S: np.ndarray) -> float:
@@ -270,63 +376,33 @@ def _skew(a):
 
 def _log(R: np.ndarray) -> np.ndarray:
     """Rotation vector of R (3,), accurate near identity; angles up to pi."""
-    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    th = float(np.arccos(c))
-    w = vee(R)
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    th = math.atan2(s, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
     if th < 1e-6:
         return w
     if th < np.pi - 1e-6:
-        return w * (th / np.sin(th))
+        return w * (th / s)
     M = (R + np.eye(3)) / 2.0
     u = M[int(np.argmax(np.diag(M)))]
     return th * u / np.linalg.norm(u)
 
 
-def _rotation_case(K, p_obs, fit, best, pairs, a_cands, case, sigma, given, dof, c_best,
-                   aux_baseline, unit, uname):  # fmt: skip
-    """Trivial / pure rotation: refit with the i -> f motion restricted, n from the auxiliary
-    view, which must be a pure translation of the initial camera (its rotation not rejected)."""
-    if not aux_baseline:
-        raise ValueError(
-            f"H_if is a pure rotation ({case}), and the auxiliary view has no baseline (it is a "
-            "pure rotation of the initial view) and gives no plane normal; take it after a "
-            "sideways camera translation of 5-10% of the distance"
-        )
-    N = p_obs.shape[1]
-    free = np.ones(rf.N_MOTION_PARAMS + 2 * N, bool)
+def _rotation_case(K, Kinv, p_obs, fit, best, case, sigma, given, dof, free):
+    """Trivial / pure rotation: refit with ``T_f = 0`` (and ``R_f = I``), the auxiliary view
+    a pure translation (``n_i`` comes from it alone)."""
+    free = free.copy()
     free[rf.IDX_T_F] = False
-    R0 = fit.R_f[best]
+    R0 = fit.R_f[best][None]
     if case == "trivial":
         free[rf.IDX_THETA_F] = False
-        R0 = np.eye(3)
-    ls = sorted({l for _, l in pairs if np.any(a_cands[l][2])})
-    P = len(ls)
-    # start: each auxiliary solution with its own normal (n is determined by the auxiliary view)
-    g = rf.refine_joint(
-        K, p_obs, np.stack([a_cands[l][2] for l in ls]), np.repeat(R0[None], P, 0),
-        np.zeros((P, 3)), np.stack([a_cands[l][0] for l in ls]),
-        np.stack([a_cands[l][1] for l in ls]), sigma=sigma, free=free,
-    )  # fmt: skip
-    sig2 = sigma**2 if given else max(sigma**2, float(g.cost.min()) / dof)
-    rot = [_wald(_log(g.R_a[j]), sig2 * g.cov[j][rf.IDX_THETA_A, rf.IDX_THETA_A]) for j in range(P)]
-    thr = chi2_ppf_upper(MODEL_LEVEL, 3)
-    ok = [j for j in range(P) if rot[j] <= thr]
-    deg = [float(np.rad2deg(np.linalg.norm(_log(g.R_a[j])))) for j in range(P)]
-    if not ok:
-        raise ValueError(
-            f"H_if is a pure rotation ({case}), so n_i must come from the auxiliary view, assumed "
-            f"to be a pure translation of the initial camera; but its solutions rotate by "
-            f"{', '.join(f'{x:.3g}' for x in deg)} deg (significant for the image noise)"
-        )
-    j = min(ok, key=lambda q: rot[q])
-    R = np.eye(3) if case == "trivial" else g.R_f[j]
-    alts = tuple((R, np.zeros(3), g.n[q]) for q in ok if q != j)
-    warns = [f"n_i from the auxiliary view, assumed a pure translation (its rotation: "
-             f"{deg[j]:.3g} deg)"]  # fmt: skip
-    if alts:
-        warns.append("low confidence in the plane normal: both auxiliary solutions are pure "
-                     "translations within the noise")  # fmt: skip
-    S = sig2 * g.cov[j]
-    return JointChoice(case, R, np.zeros(3), g.n[j], g.R_a[j], g.T_a[j], alts, -1, ls[j],
-                       float(g.cost[j]), np.inf, dof, float(np.sqrt(sig2)), not given,
-                       _normal_std_deg(S), True, tuple(warns))  # fmt: skip
+        R0 = np.eye(3)[None]
+    start = (fit.n[best][None], R0, np.zeros((1, 3)), fit.R_a[best][None], fit.T_a[best][None])
+    g = rf.refine_joint(K, p_obs, *start, sigma=sigma, free=free)
+    dof_r = dof + (6 if case == "trivial" else 3)
+    sig2 = sigma**2 if given else max(sigma**2, float(g.cost[0]) / dof_r)
+    warns = ("n_i from the auxiliary view, assumed a pure translation of the initial camera",)
+    R = np.eye(3) if case == "trivial" else g.R_f[0]
+    return JointChoice(case, R, np.zeros(3), g.n[0], g.R_a[0], g.T_a[0], (), -1, -1,
+                       float(g.cost[0]), np.inf, dof_r, float(np.sqrt(sig2)), not given,
+                       _normal_std_deg(sig2 * g.cov[0]), True, warns)  # fmt: skip

@@ -188,6 +188,8 @@ def refine_joint(
     active = np.ones(P, bool)
     sig2 = float(sigma) ** 2
     eye = np.eye(int(free.sum()))
+    # round-off level of |r|^2: below it no decrease is meaningful
+    tiny = 6 * N * (1e-14 * (np.abs(p_obs).max() + np.abs(K[:2, :3]).max())) ** 2
     it = 0
     B = tangent_basis(st[0])
     r, J = _residuals_jacobian(K, Kinv, p_obs, st[0], B, *st[1:])
@@ -198,26 +200,37 @@ def refine_joint(
         g = np.einsum("pij,pi->pj", Jf, r)
         diag = np.einsum("pii->pi", A)
         damp = lam[:, None] * (diag + 1e-12 * diag.max(axis=1, keepdims=True))
-        step = np.linalg.solve(A + damp[:, :, None] * eye, -g[..., None])[..., 0]
+        Ad = A + damp[:, :, None] * eye
+        step = np.linalg.solve(Ad, -g[..., None])[..., 0]
         # cost after the step by the linear model of r (the damped step minimises it nearly)
         model = cost + 2.0 * np.einsum("pi,pi->p", g, step)
         model += np.einsum("pi,pij,pj->p", step, A, step)
         pred = cost - model
+        # geodesic acceleration (Transtrum & Sethna): r'' along the step by finite
+        # differences, a = -(A + damp)^-1 J^T r''; step + a/2 follows curved valleys
         full = np.zeros((P, npar))
+        small = np.ones(P, bool)
+        if it > 1:  # (the first step from a start that is exact needs none)
+            full[:, free] = _GEO_H * step
+            rh = _resid(K, Kinv, p_obs, _apply(st, B, full))
+            rpp = (2.0 / _GEO_H) * ((rh - r) / _GEO_H - np.einsum("pij,pj->pi", Jf, step))
+            acc = np.linalg.solve(Ad, -np.einsum("pij,pi->pj", Jf, rpp)[..., None])[..., 0]
+            small = np.linalg.norm(acc, axis=1) <= 1.5 * np.linalg.norm(step, axis=1)
+            step = step + np.where(small, 0.5, 0.0)[:, None] * acc
         full[:, free] = step
         cand = _apply(st, B, full)
-        _, _, qc, _ = _project(K, Kinv, *cand)
-        rc = np.concatenate([(cand[5] - p_obs[0])[:, None], qc - p_obs[1:]], axis=1)
-        rc = rc.reshape(P, -1)
+        rc = _resid(K, Kinv, p_obs, cand)
         cc = np.einsum("pi,pi->p", rc, rc)
-        ok = active & np.isfinite(cc) & (cc < cost)
+        ok = active & np.isfinite(cc) & (cc < cost) & small
         for s, c in zip(st, cand, strict=True):
             s[ok] = c[ok]
         err = np.abs(cc - model)  # the linear model's error: bounds what one more step gains
         cost = np.where(ok, cc, cost)
         lam = np.where(ok, np.maximum(lam / 10.0, 1e-12), lam * 10.0)
-        done = (ok & (err < 1e-6 * sig2 + 1e-12 * cost)) | (pred < 1e-9 * sig2 + 1e-15 * cost)
-        done |= ok & (err < 0.5 * cost) & (cost > stop_chi2 * sig2)  # no test could accept it
+        done = (ok & (err < 1e-6 * sig2 + tiny)) | (pred < 1e-9 * sig2 + tiny)
+        # no test could accept it: still above stop_chi2 after two steps, or converging there
+        done |= (cost > stop_chi2 * sig2) & ((ok & (err < 0.5 * cost)) | (it >= 2))
+        done |= cost > 1e6 * stop_chi2 * sig2
         done |= lam > 1e8
         active &= ~done
         if not np.any(active):
@@ -235,6 +248,16 @@ def refine_joint(
     cov = np.zeros((P, npar, npar))
     cov[:, free[:, None] & free[None, :]] = C.reshape(P, -1)
     return JointFit(*st[:5], p_hat=st[5], cost=cost, cov=cov, B=B, iterations=it)
+
+
+_GEO_H = 0.1  # finite-difference step (fraction of the LM step) of the geodesic acceleration
+
+
+def _resid(K, Kinv, p_obs, st):
+    _, _, q, _ = _project(K, Kinv, *st)
+    return np.concatenate([(st[5] - p_obs[0])[:, None], q - p_obs[1:]], axis=1).reshape(
+        q.shape[0], -1
+    )
 
 
 def _apply(st, B, d):
