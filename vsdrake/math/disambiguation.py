@@ -131,7 +131,7 @@ def _fit(K, Kinv, p_obs, starts, sigma, free, stop):
     return fit, np.where(_admissible_fit(fit, Kinv), fit.cost, np.inf)
 
 
-def _full_starts(f_cands, a_cands, H_a, p_obs, K, sigma, thr):
+def _full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr):
     """(i, f) x (i, a) starting pairs of the full model (per (i, f) start, only the (i, a)
     starts that fit nearly as well as its best one), and their (i, f) labels."""
     pairs, starts = [], []
@@ -140,7 +140,8 @@ def _full_starts(f_cands, a_cands, H_a, p_obs, K, sigma, thr):
             nn = nf if np.any(nf) else na
             if np.any(nn):
                 pairs.append(k)
-                starts.append((nn, Rf, Tf if np.any(nf) else np.zeros(3), Ra, (H_a - Ra) @ nn))
+                Ta = _aux_translation(Ra, nn, m_i, m_a)
+                starts.append((nn, Rf, Tf if np.any(nf) else np.zeros(3), Ra, Ta))
     if not starts:
         return [], []
     x0 = [np.array(x) for x in zip(*starts, strict=True)]
@@ -160,6 +161,17 @@ def _motion_for_normal(H: np.ndarray, n: np.ndarray):
     return R, (H - R) @ n
 
 
+def _aux_translation(R_a: np.ndarray, n: np.ndarray, m_i: np.ndarray, m_a: np.ndarray):
+    """``T_a`` (3,) by linear least squares in the image, for given ``R_a`` and ``n``:
+    ``m_a x (R_a m_i + s_j T_a) = 0`` with ``s_j = n^T m_i,j`` (``d_i = 1``)."""
+    S = np.zeros((m_a.shape[0], 3, 3))  # [m_a]x
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -m_a[:, 2], m_a[:, 1], -m_a[:, 0]
+    S -= np.swapaxes(S, 1, 2)
+    A = (S * (m_i @ n)[:, None, None]).reshape(-1, 3)
+    b = -(S @ (m_i @ R_a.T)[:, :, None]).reshape(-1)
+    return np.linalg.solve(A.T @ A, A.T @ b)
+
+
 def _translation_starts(f_cands, H_f, H_a, m_i, m_a):
     """Starts of the model with a purely translated auxiliary view (``R_a = I``): one per
     (i, f) solution with a normal, and one from the auxiliary view alone
@@ -168,7 +180,7 @@ def _translation_starts(f_cands, H_f, H_a, m_i, m_a):
     starts = []
     for Rf, Tf, nf in f_cands:
         if np.any(nf):
-            starts.append((nf, Rf, Tf, np.eye(3), (H_a - np.eye(3)) @ nf))
+            starts.append((nf, Rf, Tf, np.eye(3), _aux_translation(np.eye(3), nf, m_i, m_a)))
     aux = _translation_normal(m_i, m_a)
     if aux is not None:
         starts.append((aux[0], *_motion_for_normal(H_f, aux[0]), np.eye(3), aux[1]))
@@ -298,13 +310,17 @@ def choose_solution(
         )
     warns = []
     aux_baseline = _wald(fit.T_a[best], S[rf.IDX_T_A, rf.IDX_T_A]) > chi2_ppf_upper(MODEL_LEVEL, 3)
+    # trivial / pure rotation: likelihood-ratio tests against refits with the i -> f motion
+    # restricted (run only when the Wald statistic does not already reject them by far)
     x6 = np.concatenate([_log(fit.R_f[best]), fit.T_f[best]])
-    case = "general"
-    if _wald(x6, S[_MOTION, _MOTION]) <= chi2_ppf_upper(MODEL_LEVEL, 6):
-        case = "trivial"
-    elif _wald(fit.T_f[best], S[rf.IDX_T_F, rf.IDX_T_F]) <= chi2_ppf_upper(MODEL_LEVEL, 3):
-        case = "pure_rotation"
-    if case != "general":
+    walds = (_wald(x6, S[_MOTION, _MOTION]), _wald(fit.T_f[best], S[rf.IDX_T_F, rf.IDX_T_F]))
+    for case, w, k in (("trivial", walds[0], 6), ("pure_rotation", walds[1], 3)):
+        thr = chi2_ppf_upper(MODEL_LEVEL, k)
+        if w > 1e4 * thr:
+            continue
+        g, j = _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a)
+        if j is None or (float(g.cost[j]) - c_best) > thr * sigma**2:
+            continue
         if not aux_baseline or not translated:
             why = ("has no baseline (it is a pure rotation of the initial view) and gives no "
                    "plane normal; take it after a sideways camera translation of 5-10% of the "
@@ -312,7 +328,14 @@ def choose_solution(
                    "is assumed to be a pure translation of the initial camera to give n_i, but "
                    "its rotation is significant for the image noise")  # fmt: skip
             raise ValueError(f"H_if is a pure rotation ({case}), and the auxiliary view {why}")
-        return _rotation_case(K, Kinv, p_obs, fit, best, case, sigma, given, dof, free)
+        dof_r = dof + k
+        sig2 = sigma**2 if given else max(sigma**2, float(g.cost[j]) / dof_r)
+        R = np.eye(3) if case == "trivial" else g.R_f[j]
+        warns = ("n_i from the auxiliary view, assumed a pure translation of the initial camera",)
+        return JointChoice(case, R, np.zeros(3), g.n[j], g.R_a[j], g.T_a[j], (), -1, -1,
+                           float(g.cost[j]), np.inf, dof_r, float(np.sqrt(sig2)), not given,
+                           _normal_std_deg(sig2 * g.cov[j]), True, warns)  # fmt: skip
+    case = "general"
     n, R, T = fit.n[best], fit.R_f[best], fit.T_f[best]
     tau = -R.T @ T
     B = fit.B[best]
@@ -357,7 +380,9 @@ def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar):
     """The model with a free auxiliary rotation: (fit, cost, labels, dof, free) or None."""
     dof = 4 * p_obs.shape[1] - 14
     thr = chi2_ppf_upper(FALSE_REFUSAL, dof)
-    starts, labels = _full_starts(f_cands, a_cands, H_a, p_obs, K, sigma, thr)
+    Kinv = np.linalg.inv(K)
+    m_i, m_a = (p @ Kinv[:, :2].T + Kinv[:, 2] for p in (p_obs[0], p_obs[2]))
+    starts, labels = _full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr)
     if not starts:
         return None
     free = np.ones(npar, bool)
@@ -388,21 +413,20 @@ def _log(R: np.ndarray) -> np.ndarray:
     return th * u / np.linalg.norm(u)
 
 
-def _rotation_case(K, Kinv, p_obs, fit, best, case, sigma, given, dof, free):
-    """Trivial / pure rotation: refit with ``T_f = 0`` (and ``R_f = I``), the auxiliary view
-    a pure translation (``n_i`` comes from it alone)."""
+def _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a):
+    """Refit with ``T_f = 0`` (and ``R_f = I`` if trivial), from the best fit and, for a
+    translated auxiliary view, from its normal alone: ``(fit, index of the best admissible
+    start or None)``."""
     free = free.copy()
     free[rf.IDX_T_F] = False
-    R0 = fit.R_f[best][None]
     if case == "trivial":
         free[rf.IDX_THETA_F] = False
-        R0 = np.eye(3)[None]
-    start = (fit.n[best][None], R0, np.zeros((1, 3)), fit.R_a[best][None], fit.T_a[best][None])
-    g = rf.refine_joint(K, p_obs, *start, sigma=sigma, free=free)
-    dof_r = dof + (6 if case == "trivial" else 3)
-    sig2 = sigma**2 if given else max(sigma**2, float(g.cost[0]) / dof_r)
-    warns = ("n_i from the auxiliary view, assumed a pure translation of the initial camera",)
-    R = np.eye(3) if case == "trivial" else g.R_f[0]
-    return JointChoice(case, R, np.zeros(3), g.n[0], g.R_a[0], g.T_a[0], (), -1, -1,
-                       float(g.cost[0]), np.inf, dof_r, float(np.sqrt(sig2)), not given,
-                       _normal_std_deg(sig2 * g.cov[0]), True, warns)  # fmt: skip
+    R0 = np.eye(3) if case == "trivial" else fit.R_f[best]
+    starts = [(fit.n[best], R0, np.zeros(3), fit.R_a[best], fit.T_a[best])]
+    aux = _translation_normal(m_i, m_a) if not free[rf.IDX_THETA_A][0] else None
+    if aux is not None:
+        R1 = np.eye(3) if case == "trivial" else _motion_for_normal(H_f, aux[0])[0]
+        starts.append((aux[0], R1, np.zeros(3), np.eye(3), aux[1]))
+    g, cost = _fit(K, Kinv, p_obs, starts, sigma, free, np.inf)
+    j = int(np.argmin(cost))
+    return g, (j if np.isfinite(cost[j]) else None)

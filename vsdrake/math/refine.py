@@ -229,7 +229,7 @@ def refine_joint(
         lam = np.where(ok, np.maximum(lam / 10.0, 1e-12), lam * 10.0)
         done = (ok & (err < 1e-6 * sig2 + tiny)) | (pred < 1e-9 * sig2 + tiny)
         # no test could accept it: still above stop_chi2 after two steps, or converging there
-        done |= (cost > stop_chi2 * sig2) & ((ok & (err < 0.5 * cost)) | (it >= 2))
+        done |= (cost > stop_chi2 * sig2) & ((ok & (err < 0.5 * cost)) | (it >= 4))
         done |= cost > 1e6 * stop_chi2 * sig2
         done |= lam > 1e8
         active &= ~done
