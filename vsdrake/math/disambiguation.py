@@ -264,7 +264,7 @@ def choose_solution(
     labels = list(range(len(starts)))  # fits are told apart by their parameters
     model = None
     if starts:
-        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 1e4 * thr_t)
+        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 4.0 * thr_t)
         c = float(cost.min())
         if given or c <= thr_t * floor**2:
             if c <= thr_t * sigma**2:
@@ -285,7 +285,9 @@ def choose_solution(
             )
     fit, cost, labels, dof, free = model
     if not np.any(np.isfinite(cost)):
-        raise ValueError("no joint solution of the three views has positive depths in all views")
+        raise ValueError(
+            "the three views are inconsistent: no joint solution has positive depths in all views"
+        )
     best = int(np.argmin(cost))
     c_best = float(cost[best])
     if not given:
@@ -318,7 +320,8 @@ def choose_solution(
         thr = chi2_ppf_upper(MODEL_LEVEL, k)
         if w > 1e4 * thr:
             continue
-        g, j = _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a)
+        stop = c_best / sigma**2 + 100.0 * thr  # only whether the cost rises by < thr matters
+        g, j = _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a, stop)
         if j is None or (float(g.cost[j]) - c_best) > thr * sigma**2:
             continue
         if not aux_baseline or not translated:
@@ -386,7 +389,7 @@ def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar):
     if not starts:
         return None
     free = np.ones(npar, bool)
-    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, 1e4 * thr)
+    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, 4.0 * thr)
     return fit, cost, labels, dof, free
 
 
@@ -413,7 +416,7 @@ def _log(R: np.ndarray) -> np.ndarray:
     return th * u / np.linalg.norm(u)
 
 
-def _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a):
+def _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a, stop):
     """Refit with ``T_f = 0`` (and ``R_f = I`` if trivial), from the best fit and, for a
     translated auxiliary view, from its normal alone: ``(fit, index of the best admissible
     start or None)``."""
@@ -427,6 +430,6 @@ def _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a)
     if aux is not None:
         R1 = np.eye(3) if case == "trivial" else _motion_for_normal(H_f, aux[0])[0]
         starts.append((aux[0], R1, np.zeros(3), np.eye(3), aux[1]))
-    g, cost = _fit(K, Kinv, p_obs, starts, sigma, free, np.inf)
+    g, cost = _fit(K, Kinv, p_obs, starts, sigma, free, stop)
     j = int(np.argmin(cost))
     return g, (j if np.isfinite(cost[j]) else None)

@@ -217,6 +217,8 @@ def refine_joint(
             acc = np.linalg.solve(Ad, -np.einsum("pij,pi->pj", Jf, rpp)[..., None])[..., 0]
             small = np.linalg.norm(acc, axis=1) <= 1.5 * np.linalg.norm(step, axis=1)
             step = step + np.where(small, 0.5, 0.0)[:, None] * acc
+            model = cost + 2.0 * np.einsum("pi,pi->p", g, step)
+            model += np.einsum("pi,pij,pj->p", step, A, step)
         full[:, free] = step
         cand = _apply(st, B, full)
         rc = _resid(K, Kinv, p_obs, cand)
@@ -226,10 +228,10 @@ def refine_joint(
             s[ok] = c[ok]
         err = np.abs(cc - model)  # the linear model's error: bounds what one more step gains
         cost = np.where(ok, cc, cost)
-        lam = np.where(ok, np.maximum(lam / 10.0, 1e-12), lam * 10.0)
-        done = (ok & (err < 1e-6 * sig2 + tiny)) | (pred < 1e-9 * sig2 + tiny)
+        lam = np.where(ok, np.maximum(lam / 10.0, 1e-12), np.where(active, lam * 10.0, lam))
+        done = (ok & (err < 1e-6 * sig2 + tiny)) | (pred < 1e-6 * sig2 + tiny)
         # no test could accept it: still above stop_chi2 after two steps, or converging there
-        done |= (cost > stop_chi2 * sig2) & ((ok & (err < 0.5 * cost)) | (it >= 4))
+        done |= (cost > stop_chi2 * sig2) & ((ok & (err < 0.5 * cost)) | (it >= _SLOW_IT))
         done |= cost > 1e6 * stop_chi2 * sig2
         done |= lam > 1e8
         active &= ~done
@@ -250,6 +252,7 @@ def refine_joint(
     return JointFit(*st[:5], p_hat=st[5], cost=cost, cov=cov, B=B, iterations=it)
 
 
+_SLOW_IT = 6  # a start still above stop_chi2 after this many iterations is abandoned
 _GEO_H = 0.1  # finite-difference step (fraction of the LM step) of the geodesic acceleration
 
 
