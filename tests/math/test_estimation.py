@@ -188,3 +188,35 @@ def test_noise_std_validated_and_deprecated_keywords_warn():
         decompose_with_auxiliary(PAPER_K, p_i, p_f, p_a, noise_std=-1.0)
     with pytest.warns(DeprecationWarning, match="tol_pure_rotation"):
         decompose_with_auxiliary(PAPER_K, p_i, p_f, p_a, tol_pure_rotation=1e-3)
+
+
+def test_low_confidence_plan_prefers_a_path_feasible_under_both():
+    """An auxiliary view at the final camera centre cannot disambiguate: a warning, and the
+    plan's path is feasible (inside the image) under the alternative solution too, when some
+    path family is."""
+    from vsdrake.math.plan_images import plan_from_images
+    from vsdrake.math.planning import plan_image_trajectory
+
+    cam, suite = _scenes("800px", n=30, seed=9)
+    rng = np.random.default_rng(20)
+    both = 0
+    for task in suite.tasks:
+        R = rotation_from_axis_angle(np.array([0.0, 0.0, 1.0]), rng.uniform(-1.0, 1.0))
+        X_a = task.X_OC_desired @ pose(R, np.zeros(3))  # same centre as the desired view
+        p = [_image(cam.K, X, suite.points_O, 0.0, rng)
+             for X in (task.X_OC_initial, task.X_OC_desired, X_a)]  # fmt: skip
+        try:
+            plan, dec = plan_from_images(cam.K, *p, image_bounds=cam.image_bounds, noise_std=0.0)
+        except ValueError:
+            continue  # e.g. the auxiliary view at the final pose leaves the image
+        if not dec.low_confidence:
+            continue
+        assert any("low confidence" in w for w in plan.warnings)
+        if any("feasible under both" in w for w in plan.warnings):
+            alt = dec.alternatives[0]
+            other = plan_image_trajectory(cam.K, dec.m_initial, alt.R_if, alt.tau, alt.n,
+                                          image_bounds=cam.image_bounds,
+                                          families=(plan.variant,))  # fmt: skip
+            assert other.candidates[0].feasible and other.candidates[0].image_margin >= 0.0
+            both += 1
+    assert both >= 5

@@ -172,15 +172,21 @@ def _aux_translation(R_a: np.ndarray, n: np.ndarray, m_i: np.ndarray, m_a: np.nd
     return np.linalg.solve(A.T @ A, A.T @ b)
 
 
-def _translation_starts(f_cands, H_f, H_a, m_i, m_a):
+def _translation_starts(f_cands, H_f, H_a, m_i, m_a, K=None, p_obs=None, c_ok=np.inf):
     """Starts of the model with a purely translated auxiliary view (``R_a = I``): one per
     (i, f) solution with a normal, and one from the auxiliary view alone
     (:func:`_translation_normal`) with the (i, f) motion that best fits ``H_f`` for that
-    normal (:func:`_motion_for_normal`)."""
+    normal (:func:`_motion_for_normal`); the latter only if no (i, f) start already has
+    ``|r|^2 <= c_ok`` (exact images: the starts are exact)."""
     starts = []
     for Rf, Tf, nf in f_cands:
         if np.any(nf):
             starts.append((nf, Rf, Tf, np.eye(3), _aux_translation(np.eye(3), nf, m_i, m_a)))
+    if starts and p_obs is not None:
+        x0 = [np.array(x) for x in zip(*starts, strict=True)]
+        r0 = rf.joint_residuals(K, p_obs, *x0, np.repeat(p_obs[0][None], len(starts), 0))
+        if np.min(np.einsum("pi,pi->p", *(r0.reshape(len(starts), -1),) * 2)) <= c_ok:
+            return starts
     aux = _translation_normal(m_i, m_a)
     if aux is not None:
         starts.append((aux[0], *_motion_for_normal(H_f, aux[0]), np.eye(3), aux[1]))
@@ -260,7 +266,8 @@ def choose_solution(
     thr_t = chi2_ppf_upper(AUX_TRANSLATION_LEVEL, dof_t)
     free_t = np.ones(npar, bool)
     free_t[rf.IDX_THETA_A] = False
-    starts = _translation_starts(f_cands, H_f, H_a, m_i, m_a)
+    c_ok = thr_t * max(sigma, 1e3 * floor) ** 2  # a start this good needs no other
+    starts = _translation_starts(f_cands, H_f, H_a, m_i, m_a, K, p_obs, c_ok)
     labels = list(range(len(starts)))  # fits are told apart by their parameters
     model = None
     if starts:

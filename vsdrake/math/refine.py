@@ -241,6 +241,7 @@ def refine_joint(
             B = tangent_basis(st[0])
             r, J = _residuals_jacobian(K, Kinv, p_obs, st[0], B, *st[1:])
     Jf = J[:, :, free]  # at the last linearisation point (one converged step before the end)
+    A = np.swapaxes(Jf, 1, 2) @ Jf
     try:
         C = np.linalg.inv(A)
         if not np.all(np.isfinite(C)):
@@ -269,9 +270,9 @@ def _apply(st, B, d):
     n2 /= np.linalg.norm(n2, axis=1, keepdims=True)
     return [
         n2,
-        R_f @ _exp_so3(d[:, IDX_THETA_F]),
+        R_f @ _exp_so3(d[:, IDX_THETA_F]) if np.any(d[:, IDX_THETA_F]) else R_f,
         T_f + d[:, IDX_T_F],
-        R_a @ _exp_so3(d[:, IDX_THETA_A]),
+        R_a @ _exp_so3(d[:, IDX_THETA_A]) if np.any(d[:, IDX_THETA_A]) else R_a,
         T_a + d[:, IDX_T_A],
         p_hat + d[:, N_MOTION_PARAMS:].reshape(p_hat.shape),
     ]
