@@ -244,6 +244,7 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
         "duration_s": plan.duration_s,
         "warnings": list(plan.warnings),
         "homography_case": dec.case,
+        "homography": dec.diagnostics(),
         "t": ref.t.tolist(),
         "features_desired": ref.features_desired.tolist(),
         "features_desired_dot": ref.features_desired_dot.tolist(),

@@ -147,6 +147,20 @@ class HomographyDecomposition:
         """True if another solution fits the three views within the noise."""
         return bool(self.alternatives)
 
+    def diagnostics(self) -> dict:
+        """JSON-ready summary of the decision (case, residuals and their unit, confidence)."""
+        def num(x):
+            return float(x) if np.isfinite(x) else None
+
+        return {
+            "case": self.case, "residual": num(self.residual),
+            "runner_up_residual": num(self.runner_up_residual),
+            "residual_unit": self.residual_unit, "confidence": num(self.confidence),
+            "low_confidence": self.low_confidence, "chi2": num(self.chi2), "dof": self.dof,
+            "noise_std": num(self.noise_std), "noise_estimated": self.noise_estimated,
+            "normal_std_deg": num(self.normal_std_deg),
+        }  # fmt: skip
+
     def scaled_depths(self, m_i: np.ndarray | None = None) -> np.ndarray:
         """(N,) ``Z_j^i / d_i`` (:func:`scaled_depths`); ``m_i`` defaults to ``m_initial``."""
         return scaled_depths(self.solution.n, self.m_initial if m_i is None else m_i)

@@ -131,92 +131,6 @@ def _fit(K, Kinv, p_obs, starts, sigma, free, stop):
     return fit, np.where(_admissible_fit(fit, Kinv), fit.cost, np.inf)
 
 
-def _full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr):
-    """(i, f) x (i, a) starting pairs of the full model (per (i, f) start, only the (i, a)
-    starts that fit nearly as well as its best one), and their (i, f) labels."""
-    pairs, starts = [], []
-    for k, (Rf, Tf, nf) in enumerate(f_cands):
-        for Ra, _, na in a_cands:
-            nn = nf if np.any(nf) else na
-            if np.any(nn):
-                pairs.append(k)
-                Ta = _aux_translation(Ra, nn, m_i, m_a)
-                starts.append((nn, Rf, Tf if np.any(nf) else np.zeros(3), Ra, Ta))
-    if not starts:
-        return [], []
-    x0 = [np.array(x) for x in zip(*starts, strict=True)]
-    r0 = rf.joint_residuals(K, p_obs, *x0, np.repeat(p_obs[0][None], len(starts), 0))
-    c0 = np.einsum("pi,pi->p", r0.reshape(len(starts), -1), r0.reshape(len(starts), -1))
-    cmin = {k: min(c0[j] for j in range(len(pairs)) if pairs[j] == k) for k in pairs}
-    keep = [j for j, k in enumerate(pairs)
-            if c0[j] <= max(10.0 * cmin[k], cmin[k] + 10.0 * thr * sigma**2)]  # fmt: skip
-    return [starts[j] for j in keep], [pairs[j] for j in keep]
-
-
-def _motion_for_normal(H: np.ndarray, n: np.ndarray):
-    """``(R, T)`` minimising ``|H - R - T n^T|_F`` for a given unit normal ``n``: ``R`` the
-    proper Procrustes rotation of ``H (I - n n^T)``, ``T = (H - R) n``."""
-    U, _, Vt = np.linalg.svd(H - np.outer(H @ n, n))
-    R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
-    return R, (H - R) @ n
-
-
-def _aux_translation(R_a: np.ndarray, n: np.ndarray, m_i: np.ndarray, m_a: np.ndarray):
-    """``T_a`` (3,) by linear least squares in the image, for given ``R_a`` and ``n``:
-    ``m_a x (R_a m_i + s_j T_a) = 0`` with ``s_j = n^T m_i,j`` (``d_i = 1``)."""
-    S = np.zeros((m_a.shape[0], 3, 3))  # [m_a]x
-    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -m_a[:, 2], m_a[:, 1], -m_a[:, 0]
-    S -= np.swapaxes(S, 1, 2)
-    A = (S * (m_i @ n)[:, None, None]).reshape(-1, 3)
-    b = -(S @ (m_i @ R_a.T)[:, :, None]).reshape(-1)
-    return np.linalg.solve(A.T @ A, A.T @ b)
-
-
-def _translation_starts(f_cands, H_f, H_a, m_i, m_a, K=None, p_obs=None, c_ok=np.inf):
-    """Starts of the model with a purely translated auxiliary view (``R_a = I``): one per
-    (i, f) solution with a normal, and one from the auxiliary view alone
-    (:func:`_translation_normal`) with the (i, f) motion that best fits ``H_f`` for that
-    normal (:func:`_motion_for_normal`); the latter only if no (i, f) start already has
-    ``|r|^2 <= c_ok`` (exact images: the starts are exact)."""
-    starts = []
-    for Rf, Tf, nf in f_cands:
-        if np.any(nf):
-            starts.append((nf, Rf, Tf, np.eye(3), _aux_translation(np.eye(3), nf, m_i, m_a)))
-    if starts and p_obs is not None:
-        x0 = [np.array(x) for x in zip(*starts, strict=True)]
-        r0 = rf.joint_residuals(K, p_obs, *x0, np.repeat(p_obs[0][None], len(starts), 0))
-        if np.min(np.einsum("pi,pi->p", *(r0.reshape(len(starts), -1),) * 2)) <= c_ok:
-            return starts
-    aux = _translation_normal(m_i, m_a)
-    if aux is not None:
-        starts.append((aux[0], *_motion_for_normal(H_f, aux[0]), np.eye(3), aux[1]))
-    return starts
-
-
-def _translation_normal(m_i: np.ndarray, m_a: np.ndarray):
-    """``(n, T_a)`` from a purely translated view alone (linear, in the image), or None.
-
-    ``m_a ∝ m_i + T s_j`` with ``s_j = n^T m_j`` (``d_i = 1``): ``T`` is the null vector of
-    the rows ``(m_i x m_a)^T`` (the epipole), each ``s_j`` the 1-D least-squares solution of
-    ``m_a (1 + T_z s) = m_i + T s`` (x and y rows), and ``n = u / |u|``, ``T_a = |u| T`` with
-    ``u`` the least-squares solution of ``u^T m_j = s_j``; ``T``'s sign makes ``s > 0``."""
-    c = m_i[:, [1, 2, 0]] * m_a[:, [2, 0, 1]] - m_i[:, [2, 0, 1]] * m_a[:, [1, 2, 0]]
-    T = np.linalg.eigh(c.T @ c)[1][:, 0]
-    a = m_a[:, :2] * T[2] - T[:2]
-    b = m_i[:, :2] - m_a[:, :2]
-    den = np.einsum("ij,ij->i", a, a)
-    if not np.all(den > 0.0):
-        return None
-    sj = np.einsum("ij,ij->i", a, b) / den
-    if np.all(sj < 0.0):
-        sj, T = -sj, -T
-    if not np.all(sj > 0.0):
-        return None
-    u = np.linalg.solve(m_i.T @ m_i, m_i.T @ sj)
-    nu = float(np.linalg.norm(u))
-    return (u / nu, nu * T) if nu > 0.0 else None
-
-
 def choose_solution(
     K: np.ndarray,
     p_obs: np.ndarray,
@@ -267,7 +181,7 @@ def choose_solution(
     free_t = np.ones(npar, bool)
     free_t[rf.IDX_THETA_A] = False
     c_ok = thr_t * max(sigma, 1e3 * floor) ** 2  # a start this good needs no other
-    starts = _translation_starts(f_cands, H_f, H_a, m_i, m_a, K, p_obs, c_ok)
+    starts = rf.translation_starts(f_cands, H_f, H_a, m_i, m_a, K, p_obs, c_ok)
     labels = list(range(len(starts)))  # fits are told apart by their parameters
     model = None
     if starts:
@@ -392,7 +306,7 @@ def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar):
     thr = chi2_ppf_upper(FALSE_REFUSAL, dof)
     Kinv = np.linalg.inv(K)
     m_i, m_a = (p @ Kinv[:, :2].T + Kinv[:, 2] for p in (p_obs[0], p_obs[2]))
-    starts, labels = _full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr)
+    starts, labels = rf.full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr)
     if not starts:
         return None
     free = np.ones(npar, bool)
@@ -433,9 +347,9 @@ def _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a,
         free[rf.IDX_THETA_F] = False
     R0 = np.eye(3) if case == "trivial" else fit.R_f[best]
     starts = [(fit.n[best], R0, np.zeros(3), fit.R_a[best], fit.T_a[best])]
-    aux = _translation_normal(m_i, m_a) if not free[rf.IDX_THETA_A][0] else None
+    aux = rf.translation_normal(m_i, m_a) if not free[rf.IDX_THETA_A][0] else None
     if aux is not None:
-        R1 = np.eye(3) if case == "trivial" else _motion_for_normal(H_f, aux[0])[0]
+        R1 = np.eye(3) if case == "trivial" else rf.motion_for_normal(H_f, aux[0])[0]
         starts.append((aux[0], R1, np.zeros(3), np.eye(3), aux[1]))
     g, cost = _fit(K, Kinv, p_obs, starts, sigma, free, stop)
     j = int(np.argmin(cost))

@@ -43,6 +43,11 @@ __all__ = [
     "tangent_basis",
     "joint_residuals",
     "refine_joint",
+    "full_starts",
+    "translation_starts",
+    "translation_normal",
+    "motion_for_normal",
+    "aux_translation",
 ]
 
 N_MOTION_PARAMS = 14
@@ -276,3 +281,92 @@ def _apply(st, B, d):
         T_a + d[:, IDX_T_A],
         p_hat + d[:, N_MOTION_PARAMS:].reshape(p_hat.shape),
     ]
+
+
+# ------------------------------------------------------------------ starting points
+
+
+def full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr):
+    """(i, f) x (i, a) starting pairs of the full model (per (i, f) start, only the (i, a)
+    starts that fit nearly as well as its best one), and their (i, f) labels."""
+    pairs, starts = [], []
+    for k, (Rf, Tf, nf) in enumerate(f_cands):
+        for Ra, _, na in a_cands:
+            nn = nf if np.any(nf) else na
+            if np.any(nn):
+                pairs.append(k)
+                Ta = aux_translation(Ra, nn, m_i, m_a)
+                starts.append((nn, Rf, Tf if np.any(nf) else np.zeros(3), Ra, Ta))
+    if not starts:
+        return [], []
+    x0 = [np.array(x) for x in zip(*starts, strict=True)]
+    r0 = joint_residuals(K, p_obs, *x0, np.repeat(p_obs[0][None], len(starts), 0))
+    c0 = np.einsum("pi,pi->p", r0.reshape(len(starts), -1), r0.reshape(len(starts), -1))
+    cmin = {k: min(c0[j] for j in range(len(pairs)) if pairs[j] == k) for k in pairs}
+    keep = [j for j, k in enumerate(pairs)
+            if c0[j] <= max(10.0 * cmin[k], cmin[k] + 10.0 * thr * sigma**2)]  # fmt: skip
+    return [starts[j] for j in keep], [pairs[j] for j in keep]
+
+
+def motion_for_normal(H: np.ndarray, n: np.ndarray):
+    """``(R, T)`` minimising ``|H - R - T n^T|_F`` for a given unit normal ``n``: ``R`` the
+    proper Procrustes rotation of ``H (I - n n^T)``, ``T = (H - R) n``."""
+    U, _, Vt = np.linalg.svd(H - np.outer(H @ n, n))
+    R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return R, (H - R) @ n
+
+
+def aux_translation(R_a: np.ndarray, n: np.ndarray, m_i: np.ndarray, m_a: np.ndarray):
+    """``T_a`` (3,) by linear least squares in the image, for given ``R_a`` and ``n``:
+    ``m_a x (R_a m_i + s_j T_a) = 0`` with ``s_j = n^T m_i,j`` (``d_i = 1``)."""
+    S = np.zeros((m_a.shape[0], 3, 3))  # [m_a]x
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -m_a[:, 2], m_a[:, 1], -m_a[:, 0]
+    S -= np.swapaxes(S, 1, 2)
+    A = (S * (m_i @ n)[:, None, None]).reshape(-1, 3)
+    b = -(S @ (m_i @ R_a.T)[:, :, None]).reshape(-1)
+    return np.linalg.solve(A.T @ A, A.T @ b)
+
+
+def translation_starts(f_cands, H_f, H_a, m_i, m_a, K=None, p_obs=None, c_ok=np.inf):
+    """Starts of the model with a purely translated auxiliary view (``R_a = I``): one per
+    (i, f) solution with a normal, and one from the auxiliary view alone
+    (:func:`translation_normal`) with the (i, f) motion that best fits ``H_f`` for that
+    normal (:func:`motion_for_normal`); the latter only if no (i, f) start already has
+    ``|r|^2 <= c_ok`` (exact images: the starts are exact)."""
+    starts = []
+    for Rf, Tf, nf in f_cands:
+        if np.any(nf):
+            starts.append((nf, Rf, Tf, np.eye(3), aux_translation(np.eye(3), nf, m_i, m_a)))
+    if starts and p_obs is not None:
+        x0 = [np.array(x) for x in zip(*starts, strict=True)]
+        r0 = joint_residuals(K, p_obs, *x0, np.repeat(p_obs[0][None], len(starts), 0))
+        if np.min(np.einsum("pi,pi->p", *(r0.reshape(len(starts), -1),) * 2)) <= c_ok:
+            return starts
+    aux = translation_normal(m_i, m_a)
+    if aux is not None:
+        starts.append((aux[0], *motion_for_normal(H_f, aux[0]), np.eye(3), aux[1]))
+    return starts
+
+
+def translation_normal(m_i: np.ndarray, m_a: np.ndarray):
+    """``(n, T_a)`` from a purely translated view alone (linear, in the image), or None.
+
+    ``m_a ∝ m_i + T s_j`` with ``s_j = n^T m_j`` (``d_i = 1``): ``T`` is the null vector of
+    the rows ``(m_i x m_a)^T`` (the epipole), each ``s_j`` the 1-D least-squares solution of
+    ``m_a (1 + T_z s) = m_i + T s`` (x and y rows), and ``n = u / |u|``, ``T_a = |u| T`` with
+    ``u`` the least-squares solution of ``u^T m_j = s_j``; ``T``'s sign makes ``s > 0``."""
+    c = m_i[:, [1, 2, 0]] * m_a[:, [2, 0, 1]] - m_i[:, [2, 0, 1]] * m_a[:, [1, 2, 0]]
+    T = np.linalg.eigh(c.T @ c)[1][:, 0]
+    a = m_a[:, :2] * T[2] - T[:2]
+    b = m_i[:, :2] - m_a[:, :2]
+    den = np.einsum("ij,ij->i", a, a)
+    if not np.all(den > 0.0):
+        return None
+    sj = np.einsum("ij,ij->i", a, b) / den
+    if np.all(sj < 0.0):
+        sj, T = -sj, -T
+    if not np.all(sj > 0.0):
+        return None
+    u = np.linalg.solve(m_i.T @ m_i, m_i.T @ sj)
+    nu = float(np.linalg.norm(u))
+    return (u / nu, nu * T) if nu > 0.0 else None
