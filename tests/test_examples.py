@@ -81,3 +81,11 @@ def test_plan_paper_tasks(tmp_path):
     plans = json.loads((tmp_path / "plans.json").read_text())["plans"]
     assert len(plans[0]["features_desired"]) == 60
     check_pngs(tmp_path, ["paper_sim1_plan.png", "paper_sim2_plan.png"])
+
+
+def test_decomposition_under_noise(tmp_path, capsys):
+    mod = load_example("decomposition_under_noise")
+    assert mod.main(["--n", "6", "--noise-px", "0,0.5", "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "summary.json").read_text())["rows"]
+    assert [r["refused"] for r in rows] == [0, 0]
+    assert rows[0]["normal_error_deg"]["median"] < 1e-5 and rows[0]["low_confidence"] == 0

@@ -220,3 +220,24 @@ def test_low_confidence_plan_prefers_a_path_feasible_under_both():
             assert other.candidates[0].feasible and other.candidates[0].image_margin >= 0.0
             both += 1
     assert both >= 5
+
+
+def test_plan_ends_at_the_measured_desired_image_under_noise():
+    """The refined motion's final image differs from the noisy desired image by the fit's
+    residual; the reference is corrected to start and end exactly at the measured images."""
+    from vsdrake.math.plan_images import plan_from_images
+
+    cam, suite = _scenes("800px", n=10, seed=10)
+    rng = np.random.default_rng(21)
+    for task in suite.tasks:
+        p = [_image(cam.K, X, suite.points_O, 0.5, rng) for X in task.view_poses().values()]
+        plan, _ = plan_from_images(cam.K, *p, image_bounds=cam.image_bounds, noise_std=0.5)
+        np.testing.assert_allclose(plan.reference_at(0.0).x_d.reshape(-1, 2), p[0], atol=1e-9)
+        np.testing.assert_allclose(plan.reference_at(1.0).x_d.reshape(-1, 2), p[1], atol=1e-9)
+        T = plan.duration_s
+        h = 1e-6 * T
+        ref = plan.sample(np.array([0.3 * T - h, 0.3 * T, 0.3 * T + h]))
+        fd = (ref.features_desired[2] - ref.features_desired[0]) / (2 * h)
+        np.testing.assert_allclose(fd, ref.features_desired_dot[1], atol=1e-5 * np.abs(fd).max())
+        np.testing.assert_allclose(plan.reference_at(0.3).xd_dot,
+                                   ref.features_desired_dot[1].ravel())  # fmt: skip

@@ -11,7 +11,10 @@ three-view fit of :mod:`vsdrake.math.refine` (``dof = 4N - 14`` residual degrees
   runner-up is returned in ``alternatives`` so that the planner can prefer a path feasible for
   both). The confidence is the residual ratio ``|r_runner| / |r_best|``.
 * **Consistency.** The views are refused (``ValueError``) only when the best fit's ``chi2``
-  exceeds the ``dof`` quantile at ``false_refusal`` (default :data:`FALSE_REFUSAL`, 1e-6).
+  exceeds the ``dof`` quantile at ``false_refusal`` (default :data:`FALSE_REFUSAL`, 1e-6);
+  for this test (and for keeping the pure-translation model of the auxiliary view) ``sigma``
+  is at least :data:`MODEL_FLOOR_REL` times the focal length (0.1 px at f = 1000 px), so that
+  small model errors (a few percent of focal-length error) do not refuse exact images.
 * **Special motions** (Wald tests on the best fit, level :data:`MODEL_LEVEL`, using the
   Gauss-Newton covariance ``sigma^2 (J^T J)^{-1}``): *trivial* (``R_f = I, T_f = 0``, 6 dof),
   *pure rotation* (``T_f = 0``, 3 dof), *translation along the normal* (``tau ⟂ n = 0``, 2
@@ -46,6 +49,7 @@ __all__ = [
     "MODEL_LEVEL",
     "AUX_TRANSLATION_LEVEL",
     "NOISE_FLOOR_REL",
+    "MODEL_FLOOR_REL",
     "MAX_UNKNOWN_NOISE_REL",
     "JointChoice",
     "choose_solution",
@@ -58,6 +62,10 @@ MODEL_LEVEL = 1e-3  #: restricted models (trivial, pure rotation, ...) kept unle
 #: model is dropped for a free auxiliary rotation only when rejected at this level
 AUX_TRANSLATION_LEVEL = 1e-6
 NOISE_FLOOR_REL = 1e-12  #: noise floor relative to the focal length (round-off)
+#: floor of the noise for the model checks (refusal, pure-translation auxiliary view),
+#: relative to the focal length (0.1 px at f = 1000 px): small model errors such as a few
+#: percent of focal-length error make exact images slightly inconsistent
+MODEL_FLOOR_REL = 1e-4
 MAX_UNKNOWN_NOISE_REL = 5e-3  #: noise not given: refuse if the estimate exceeds this x focal
 _MOTION = np.s_[2:8]
 
@@ -175,6 +183,8 @@ def choose_solution(
     floor = NOISE_FLOOR_REL * 0.5 * (abs(K[0, 0]) + abs(K[1, 1]))
     given = noise_std is not None
     sigma = max(float(noise_std), floor) if given else floor
+    s_model = max(sigma, MODEL_FLOOR_REL * 0.5 * (abs(K[0, 0]) + abs(K[1, 1])))
+    ratio2 = (s_model / sigma) ** 2
     unit, uname = (pixel_size, "px") if pixel_size else (1.0, "image units (K's)")
     dof_f, dof_t = 4 * N - 14, 4 * N - 11
     thr_t = chi2_ppf_upper(AUX_TRANSLATION_LEVEL, dof_t)
@@ -185,18 +195,18 @@ def choose_solution(
     labels = list(range(len(starts)))  # fits are told apart by their parameters
     model = None
     if starts:
-        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 4.0 * thr_t)
+        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 4.0 * thr_t * ratio2)
         c = float(cost.min())
-        if given or c <= thr_t * floor**2:
-            if c <= thr_t * sigma**2:
+        if given or c <= thr_t * s_model**2:
+            if c <= thr_t * s_model**2:
                 model = (fit, cost, labels, dof_t, free_t)
         else:  # noise unknown: test against the noise the free model estimates
-            full = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar)
+            full = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2)
             if full is not None and c * dof_f <= thr_t * max(float(full[1].min()), 0.0):
                 model = (fit, cost, labels, dof_t, free_t)
     translated = model is not None
     if model is None:
-        model = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar)
+        model = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2)
         if model is None:
             raise ValueError(
                 "the initial and desired views differ by a pure rotation and the auxiliary view "
@@ -216,13 +226,13 @@ def choose_solution(
     S = sigma**2 * fit.cov[best]
     res_best = np.sqrt(c_best / (6 * N))
     thr_ref = chi2_ppf_upper(false_refusal, dof)
-    if given and c_best / sigma**2 > thr_ref:
+    if given and c_best / s_model**2 > thr_ref:
         raise ValueError(
             f"the three views are inconsistent beyond the image noise: RMS reprojection "
             f"residual {_fmt(res_best, unit)} {uname} of the best joint fit (chi-square "
-            f"{c_best / sigma**2:.3g} with {dof} dof > {thr_ref:.3g}, the false-refusal "
+            f"{c_best / s_model**2:.3g} with {dof} dof > {thr_ref:.3g}, the false-refusal "
             f"probability {false_refusal:g} "
-            f"quantile, for a noise std of {_fmt(sigma, unit)} {uname}); e.g. images of "
+            f"quantile, for a noise std of {_fmt(s_model, unit)} {uname}); e.g. images of "
             "another target, or points in a different order"
         )
     if not given and sigma > MAX_UNKNOWN_NOISE_REL * abs(K[0, 0]):
@@ -300,7 +310,7 @@ def choose_solution(
                        _normal_std_deg(S), aux_baseline, tuple(warns))  # fmt: skip
 
 
-def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar):
+def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2=1.0):
     """The model with a free auxiliary rotation: (fit, cost, labels, dof, free) or None."""
     dof = 4 * p_obs.shape[1] - 14
     thr = chi2_ppf_upper(FALSE_REFUSAL, dof)
@@ -310,7 +320,7 @@ def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar):
     if not starts:
         return None
     free = np.ones(npar, bool)
-    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, 4.0 * thr)
+    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, 4.0 * thr * ratio2)
     return fit, cost, labels, dof, free
 
 

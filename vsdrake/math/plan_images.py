@@ -7,14 +7,14 @@ and map it to the image.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from .decomposition import HomographyDecomposition, decompose_with_auxiliary
 from .planning import ImagePlan, PlanLimits, PlanningError, plan_image_trajectory
 
-__all__ = ["plan_from_images"]
+__all__ = ["plan_from_images", "EndCorrectedPlan"]
 
 
 def plan_from_images(
@@ -86,7 +86,40 @@ def plan_from_images(
         notes.append(note)
     if notes:
         plan = replace(plan, warnings=tuple(notes) + plan.warnings)
-    return plan, dec
+    # the refined model's final image differs from the measured desired one by the fit's
+    # residual (noise, calibration error): the reference ends exactly at the desired image
+    end = np.asarray(p_desired, dtype=float) - plan.reference_at(1.0).x_d.reshape(-1, 2)
+    return EndCorrectedPlan(**{f.name: getattr(plan, f.name) for f in fields(plan)},
+                            end_offset=end), dec  # fmt: skip
+
+
+@dataclass(frozen=True)
+class EndCorrectedPlan(ImagePlan):
+    """An :class:`ImagePlan` whose reference image points are shifted by ``s(tau)
+    end_offset`` (``s`` the quintic time law), so that it starts at the initial image and
+    ends exactly at the measured desired image although the planned (refined) motion's
+    final image differs from it by the fit residual. ``end_offset``: (N, 2) image units."""
+
+    end_offset: np.ndarray = None
+
+    def reference_at(self, tau: float):
+        ref = super().reference_at(tau)
+        tau = min(max(float(tau), 0.0), 1.0)
+        s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+        sdot = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        off = self.end_offset.ravel()
+        return ref._replace(x_d=ref.x_d + s * off, xd_dot=ref.xd_dot + sdot * off)
+
+    def sample_phase(self, tau, t=None):
+        out = super().sample_phase(tau, t)
+        tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), 0.0, 1.0)
+        rate = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        off = self.end_offset
+        return replace(
+            out,
+            features_desired=out.features_desired + out.s[:, None, None] * off,
+            features_desired_dot=out.features_desired_dot + np.multiply.outer(rate, off),
+        )
 
 
 def _feasible_for_all(plan: ImagePlan, dec: HomographyDecomposition, plan_under):
