@@ -68,7 +68,9 @@ def evaluate(suite, pixel_size: float, noise_px: float) -> dict:
         out["low_confidence"] += dec.low_confidence
         e = math.degrees(math.acos(min(1.0, float(dec.solution.n @ _normal_i(task.X_OC_initial)))))
         errs.append(e)
-        out["wrong_confident"] += (e > K_BOUND * dec.normal_std_deg) and not dec.low_confidence
+        # (1e-5 deg: the task poses are orthonormal to ~1e-8 only, so is this "truth")
+        wrong = e > K_BOUND * dec.normal_std_deg + 1e-5
+        out["wrong_confident"] += wrong and not dec.low_confidence
     out["normal_error_deg"] = {"median": float(np.median(errs)),
                                "p90": float(np.percentile(errs, 90))}  # fmt: skip
     out["plan_ms"] = {"median": 1e3 * float(np.median(times)), "max": 1e3 * float(np.max(times))}

@@ -280,9 +280,9 @@ def choose_solution(
     if _wald(B.T @ tau, Jw @ S @ Jw.T) <= chi2_ppf_upper(MODEL_LEVEL, 2):
         case = "along_normal"
 
-    def same(j):  # both fits are the same solution (within one standard deviation)
+    def same(j):  # the same solution: within one standard deviation, or within round-off
         d = np.concatenate([B.T @ fit.n[j], _log(R.T @ fit.R_f[j]), fit.T_f[j] - T])
-        return _wald(d, S[:8, :8]) < 1.0
+        return _wald(d, S[:8, :8]) < 1.0 or float(np.abs(d).max()) < 1e-7 * (1.0 + abs(T).max())
 
     order = sorted((j for j in range(len(labels)) if labels[j] != labels[best]),
                    key=lambda j: cost[j])  # fmt: skip
