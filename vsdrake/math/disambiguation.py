@@ -12,9 +12,9 @@ three-view fit of :mod:`vsdrake.math.refine` (``dof = 4N - 14`` residual degrees
   both). The confidence is the residual ratio ``|r_runner| / |r_best|``.
 * **Consistency.** The views are refused (``ValueError``) only when the best fit's ``chi2``
   exceeds the ``dof`` quantile at ``false_refusal`` (default :data:`FALSE_REFUSAL`, 1e-6);
-  for this test (and for keeping the pure-translation model of the auxiliary view) ``sigma``
-  is at least :data:`MODEL_FLOOR_REL` times the focal length (0.1 px at f = 1000 px), so that
-  small model errors (a few percent of focal-length error) do not refuse exact images.
+  for this test ``sigma`` is at least :data:`MODEL_FLOOR_REL` times the focal length (0.1 px
+  at f = 1000 px), so that small model errors (a few percent of focal-length error) do not
+  refuse exact images.
 * **Special motions** (Wald tests on the best fit, level :data:`MODEL_LEVEL`, using the
   Gauss-Newton covariance ``sigma^2 (J^T J)^{-1}``): *trivial* (``R_f = I, T_f = 0``, 6 dof),
   *pure rotation* (``T_f = 0``, 3 dof), *translation along the normal* (``tau ⟂ n = 0``, 2
@@ -197,8 +197,8 @@ def choose_solution(
     if starts:
         fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 4.0 * thr_t * ratio2)
         c = float(cost.min())
-        if given or c <= thr_t * s_model**2:
-            if c <= thr_t * s_model**2:
+        if given or c <= thr_t * floor**2:
+            if c <= thr_t * sigma**2:
                 model = (fit, cost, labels, dof_t, free_t)
         else:  # noise unknown: test against the noise the free model estimates
             full = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2)
