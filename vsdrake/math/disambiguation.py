@@ -131,11 +131,13 @@ def _fmt(x: float, unit_scale: float) -> str:
     return f"{x / unit_scale:.3g}"
 
 
-def _fit(K, Kinv, p_obs, starts, sigma, free, stop):
+def _fit(K, Kinv, p_obs, starts, sigma, free, stop, drop=None):
     """Refine starts ((n, R_f, T_f, R_a, T_a), ...): the fit and its costs (inf where a
-    refined solution puts a point behind a camera)."""
+    refined solution puts a point behind a camera); starts above ``drop`` (chi-square,
+    default ``1e6 stop``) after one iteration are dropped."""
     x0 = [np.array(x) for x in zip(*starts, strict=True)]
-    fit = rf.refine_joint(K, p_obs, *x0, sigma=sigma, free=free, stop_chi2=stop)
+    fit = rf.refine_joint(K, p_obs, *x0, sigma=sigma, free=free, stop_chi2=stop,
+                          drop_chi2=drop)  # fmt: skip
     return fit, np.where(_admissible_fit(fit, Kinv), fit.cost, np.inf)
 
 
@@ -195,10 +197,11 @@ def choose_solution(
     labels = list(range(len(starts)))  # fits are told apart by their parameters
     model = None
     if starts:
-        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 4.0 * thr_t * ratio2)
+        stop = 4.0 * thr_t * ratio2  # (a model-floor fit could still be kept)
+        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, stop, max(10 * stop, 4e6 * thr_t))
         c = float(cost.min())
-        if given or c <= thr_t * floor**2:
-            if c <= thr_t * sigma**2:
+        if given or c <= thr_t * (1e3 * floor) ** 2:  # given, or exact up to round-off
+            if c <= thr_t * max(sigma, 0.0 if given else 1e3 * floor) ** 2:
                 model = (fit, cost, labels, dof_t, free_t)
         else:  # noise unknown: test against the noise the free model estimates
             full = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2)
@@ -320,7 +323,8 @@ def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2=1.0):
     if not starts:
         return None
     free = np.ones(npar, bool)
-    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, 4.0 * thr * ratio2)
+    stop = 4.0 * thr * ratio2
+    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, stop, max(10 * stop, 4e6 * thr))
     return fit, cost, labels, dof, free
 
 

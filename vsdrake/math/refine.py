@@ -166,6 +166,7 @@ def refine_joint(
     free: np.ndarray | None = None,
     max_iter: int = 30,
     stop_chi2: float = np.inf,
+    drop_chi2: float | None = None,
 ) -> JointFit:
     """Levenberg-Marquardt on the joint model from P starting points (batched).
 
@@ -237,7 +238,7 @@ def refine_joint(
         done = (ok & (err < 1e-6 * sig2 + tiny)) | (pred < 1e-6 * sig2 + tiny)
         # no test could accept it: still above stop_chi2 after two steps, or converging there
         done |= (cost > stop_chi2 * sig2) & ((ok & (err < 0.5 * cost)) | (it >= _SLOW_IT))
-        done |= cost > 1e6 * stop_chi2 * sig2
+        done |= cost > (1e6 * stop_chi2 if drop_chi2 is None else drop_chi2) * sig2
         done |= lam > 1e8
         active &= ~done
         if not np.any(active):
