@@ -309,6 +309,7 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
         "warnings": list(plan.warnings),
         "homography_case": dec.case,
         "optimizer": plan.optimizer,
+        "homography": dec.diagnostics(),
         "t": ref.t.tolist(),
         "features_desired": ref.features_desired.tolist(),
         "features_desired_dot": ref.features_desired_dot.tolist(),

@@ -7,12 +7,15 @@ and map it to the image.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields, replace
+
 import numpy as np
 
 from .decomposition import HomographyDecomposition, decompose_with_auxiliary
-from .planning import ImagePlan, PlanLimits, plan_image_trajectory
+from .optimized_path import OPTIMIZED
+from .planning import ImagePlan, PlanLimits, PlanningError, plan_image_trajectory
 
-__all__ = ["plan_from_images"]
+__all__ = ["plan_from_images", "EndCorrectedPlan"]
 
 
 def plan_from_images(
@@ -26,8 +29,10 @@ def plan_from_images(
     policy: str = "margin",
     optimizer=None,
     safety_margin: float | None = None,
-    tol_pure_rotation: float = 1e-6,
-    max_normal_angle_deg: float = 5.0,
+    noise_std: float | None = None,
+    pixel_size: float | None = None,
+    tol_pure_rotation: float | None = None,
+    max_normal_angle_deg: float | None = None,
 ) -> tuple[ImagePlan, HomographyDecomposition]:
     """Plan the reference image trajectory from the initial, desired and auxiliary images.
 
@@ -43,7 +48,14 @@ def plan_from_images(
         :func:`vsdrake.optim.drake_path_optimizer`), run when no analytic candidate keeps
         ``safety_margin`` (fraction of the image half-size; default
         :data:`~vsdrake.math.planning.DEFAULT_SAFETY_MARGIN`).
-    tol_pure_rotation, max_normal_angle_deg : homography decomposition tolerances.
+    noise_std : image noise std in K's units (0: exact images; None: estimated), for the
+        statistical decisions of ``decompose_with_auxiliary``; pixel_size : one pixel in K's
+        units (residuals in the warnings in pixels).
+    tol_pure_rotation, max_normal_angle_deg : deprecated and ignored.
+
+    When the decomposition has low confidence (another solution fits within the noise), the
+    plan prefers a path family that is feasible under every such solution (planned under the
+    chosen one; a warning says so, or says that none is).
 
     Returns
     -------
@@ -62,24 +74,82 @@ def plan_from_images(
         p_initial,
         p_desired,
         p_auxiliary,
+        noise_std=noise_std,
+        pixel_size=pixel_size,
         tol_pure_rotation=tol_pure_rotation,
         max_normal_angle_deg=max_normal_angle_deg,
     )
-    sol = dec.solution
-    plan = plan_image_trajectory(
-        K,
-        dec.m_initial,
-        sol.R_if,
-        sol.tau,
-        sol.n,
-        image_bounds=image_bounds,
-        limits=limits,
-        policy=policy,
-        optimizer=optimizer,
-        **({} if safety_margin is None else {"safety_margin": safety_margin}),
-    )
-    if dec.warnings:
-        from dataclasses import replace
 
-        plan = replace(plan, warnings=tuple(dec.warnings) + plan.warnings)
-    return plan, dec
+    def plan_under(sol, families=None):
+        kw = {} if families is None else {"families": families}
+        if safety_margin is not None:
+            kw["safety_margin"] = safety_margin
+        return plan_image_trajectory(
+            K, dec.m_initial, sol.R_if, sol.tau, sol.n, image_bounds=image_bounds,
+            limits=limits, policy=policy, optimizer=optimizer, **kw,
+        )  # fmt: skip
+
+    plan = plan_under(dec.solution)
+    notes = list(dec.warnings)
+    if dec.alternatives:
+        plan, note = _feasible_for_all(plan, dec, plan_under)
+        notes.append(note)
+    if notes:
+        plan = replace(plan, warnings=tuple(notes) + plan.warnings)
+    # the refined model's final image differs from the measured desired one by the fit's
+    # residual (noise, calibration error): the reference ends exactly at the desired image
+    end = np.asarray(p_desired, dtype=float) - plan.reference_at(1.0).x_d.reshape(-1, 2)
+    return EndCorrectedPlan(**{f.name: getattr(plan, f.name) for f in fields(plan)},
+                            end_offset=end), dec  # fmt: skip
+
+
+@dataclass(frozen=True)
+class EndCorrectedPlan(ImagePlan):
+    """An :class:`ImagePlan` whose reference image points are shifted by ``s(tau)
+    end_offset`` (``s`` the quintic time law), so that it starts at the initial image and
+    ends exactly at the measured desired image although the planned (refined) motion's
+    final image differs from it by the fit residual. ``end_offset``: (N, 2) image units."""
+
+    end_offset: np.ndarray = None
+
+    def reference_at(self, tau: float):
+        ref = super().reference_at(tau)
+        tau = min(max(float(tau), 0.0), 1.0)
+        s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+        sdot = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        off = self.end_offset.ravel()
+        return ref._replace(x_d=ref.x_d + s * off, xd_dot=ref.xd_dot + sdot * off)
+
+    def sample_phase(self, tau, t=None):
+        out = super().sample_phase(tau, t)
+        tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), 0.0, 1.0)
+        rate = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        off = self.end_offset
+        return replace(
+            out,
+            features_desired=out.features_desired + out.s[:, None, None] * off,
+            features_desired_dot=out.features_desired_dot + np.multiply.outer(rate, off),
+        )
+
+
+def _feasible_for_all(plan: ImagePlan, dec: HomographyDecomposition, plan_under):
+    """Re-plan among the path families feasible under the chosen solution and every
+    alternative (planned under the chosen one), if some are; with a note."""
+    ok = {r.family for r in plan.candidates if r.feasible and r.image_margin >= 0.0}
+    for alt in dec.alternatives:
+        try:
+            rep = plan_under(alt).candidates
+        except PlanningError:
+            rep = ()
+        ok &= {r.family for r in rep if r.feasible and r.image_margin >= 0.0}
+    if not ok:
+        return plan, ("no path family is feasible (inside the image) under both homography "
+                      f"solutions; planned under the best one ({plan.variant})")  # fmt: skip
+    if plan.variant in ok:
+        return plan, f"the path ({plan.variant}) is feasible under both homography solutions"
+    analytic = tuple(r.family for r in plan.candidates
+                     if r.family in ok and r.family != OPTIMIZED)
+    if not analytic:  # only the optimised path is feasible under both: keep it
+        return plan, f"the path ({plan.variant}) is feasible under both homography solutions"
+    plan = plan_under(dec.solution, analytic)
+    return plan, f"path {plan.variant} chosen: feasible under both homography solutions"
