@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from vsdrake.app.cli import main
-from vsdrake.tasks import save_tasks
+from vsdrake.tasks import random_suite, save_tasks
 from vsdrake.tasks.builtin import builtin_suite
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,8 +48,12 @@ def test_quick_start_main_command(tmp_path, monkeypatch):
 
 
 def test_policy_paper_takes_the_papers_rule(tmp_path):
-    """rot_z_180: the largest-margin choice is the 'long' path, the paper's rule the screw."""
-    tasks = _one(tmp_path, "canonical", "rot_z_180")
+    """A random task whose largest-margin path is the helix (margin 418 px) while the paper's
+    rule takes its mirrored variant (182 px): --policy paper plans the paper's choice."""
+    suite = random_suite(11, 5)
+    tasks = tmp_path / "one.json"
+    save_tasks(type(suite)(suite.camera, suite.points_O, (suite.task("random_s5_0010"),)), tasks)
+    tasks = str(tasks)
     chosen = {}
     for policy in ("margin", "paper"):
         out = tmp_path / f"{policy}.json"
@@ -58,7 +62,7 @@ def test_policy_paper_takes_the_papers_rule(tmp_path):
         (r,) = _results(out)
         assert r["status"] == "converged", r["message"]
         chosen[policy] = r["plan_variant"]
-    assert chosen == {"margin": "long", "paper": "screw"}
+    assert chosen == {"margin": "screw", "paper": "mirrored"}
 
 
 def test_depth_mode_constant(tmp_path):
