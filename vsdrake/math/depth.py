@@ -11,6 +11,17 @@ All laws work in normalised image coordinates ``x_n = K^{-1} p~`` with the body 
 ``point`` (law L1)
     A per-point inverse-depth observer (De Luca-Oriolo-Robuffo Giordano type).
 
+Under image noise (a known noise level ``sigma`` in normalised units, 0 = exact images) the
+plane law is made noise-aware, with exact images it is unchanged:
+
+* the measured ratios are filtered (:func:`filter_depth_ratios`): a scalar Kalman filter on
+  ``log zeta_j`` predicted with the depth kinematics, whose measurement variance grows as the
+  current image shrinks (the initial -> current homography is worse conditioned for a small
+  image: the ratios' relative error is about ``sigma`` over the image's RMS radius);
+* the adaptation gain of ``theta`` is weighted by the frame's excitation-to-noise ratio
+  (:func:`excitation_weight`), so image noise at rest or at low speed does not drive
+  ``theta`` (a dead zone relative to the noise instead of an absolute one).
+
 Each observer is a pair of pure functions: ``*_correct`` (innovation of the new frame, using
 the twist applied over the frame that just ended) and ``*_predict`` (propagation over the next
 frame with the new command).
@@ -29,6 +40,9 @@ __all__ = [
     "plane_correct",
     "plane_predict",
     "point_correct",
+    "excitation_weight",
+    "filter_depth_ratios",
+    "ratio_noise_var",
     "point_predict",
 ]
 
@@ -79,7 +93,67 @@ def rotational_flow(x_n: np.ndarray, V: np.ndarray) -> np.ndarray:
     )
 
 
-def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains):
+def excitation_weight(phi: np.ndarray, dt: float, sigma: float, snr_scale: float = 16.0) -> float:
+    """Weight in [0, 1] of one frame's adaptation of ``theta`` under image noise.
+
+    ``snr = |phi dt|^2 / (snr_scale sigma^2)`` compares the image motion that ``theta``
+    explains over the frame (``phi = a / zeta`` (N, 2) [m/s], the flow per unit ``theta``, over
+    ``dt`` [s]) with the noise of a frame-to-frame difference (``sigma`` normalised units);
+    the weight is ``snr / (1 + snr)`` (1 for ``sigma == 0``: exact images, the law unchanged).
+    """
+    if sigma <= 0.0:
+        return 1.0
+    snr = float(np.sum(phi * phi)) * dt * dt / (snr_scale * sigma * sigma)
+    return snr / (1.0 + snr)
+
+
+def ratio_noise_var(x_n: np.ndarray, sigma: float, factor: float = 2.0) -> float:
+    """Variance of the relative error of the measured depth ratios from one frame.
+
+    The initial -> current homography's conditioning falls with the size of the current
+    image: the relative error of ``zeta_j`` is about ``factor * sigma / r`` with ``r`` the RMS
+    radius of the current normalised points ``x_n`` (N, 2) about their centroid.
+    """
+    r = float(np.sqrt(np.mean(np.sum((x_n - x_n.mean(axis=0)) ** 2, axis=1))))
+    return (factor * sigma / max(r, 1e-9)) ** 2
+
+
+def filter_depth_ratios(zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, dt, sigma,
+                        rate_noise: float = 0.05):
+    """One step of the Kalman filter of the depth ratios in ``log zeta`` (plane law, noise).
+
+    Parameters
+    ----------
+    zeta_prev : (N,) filtered ratios of the previous frame (NaN: none yet, take the
+        measurement). var_prev : their variance (relative, i.e. of ``log zeta``).
+    zeta_meas : (N,) ratios measured in this frame (homography initial -> current).
+    x_n : (N, 2) normalised features of this frame. V_prev : (6,) twist applied over the frame
+        that just ended. theta_hat : estimate of ``1/d_i`` [1/m]. dt : frame period [s].
+    sigma : image noise std in normalised units (0: no filtering, the measurement is returned).
+    rate_noise : process noise of ``log zeta``: ``rate_noise * dt * (|v| theta / zeta + |omega|)``
+        per frame (the prediction uses the uncertain ``theta``).
+
+    Returns
+    -------
+    zeta : (N,) filtered ratios; var : their variance.
+    """
+    zeta_meas = np.asarray(zeta_meas, dtype=float)
+    if sigma <= 0.0 or not np.all(np.isfinite(zeta_prev)):
+        return zeta_meas, ratio_noise_var(x_n, sigma) if sigma > 0.0 else 0.0
+    w, v = V_prev[:3], V_prev[3:]
+    Z = zeta_prev / theta_hat
+    dlog = -v[2] / Z - (x_n[:, 1] * w[0] - x_n[:, 0] * w[1])  # d log Z / dt
+    log_pred = np.log(zeta_prev) + dt * dlog
+    q = rate_noise * dt * (np.linalg.norm(v) * float(np.max(1.0 / Z)) + np.linalg.norm(w))
+    var_pred = var_prev + q * q + 1e-12
+    R = ratio_noise_var(x_n, sigma)
+    gain = var_pred / (var_pred + R)
+    log_z = log_pred + gain * (np.log(zeta_meas) - log_pred)
+    return np.exp(log_z), (1.0 - gain) * var_pred
+
+
+def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains,
+                  sigma: float = 0.0):
     """Correct ``theta^ = 1/d^_i`` with the innovation of the new frame (law L2).
 
     Parameters
@@ -89,6 +163,8 @@ def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains)
     x_n : (N, 2) measured normalised features.
     zeta : (N,) measured depth ratios ``Z_j/d_i`` (from the homography initial -> current).
     V_prev : (6,) twist applied over the frame that just ended; dt : frame period [s].
+    sigma : image noise std (normalised units); the gain is weighted by
+        :func:`excitation_weight` (0: exact images, no weighting).
 
     Returns
     -------
@@ -101,6 +177,7 @@ def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains)
     if np.sqrt(np.max(np.sum(a * a, axis=1))) > gains.a_min:
         phi = a / zeta[:, None]
         gamma = gains.gamma0 / (gains.eps + float(np.sum(phi * phi)))
+        gamma *= excitation_weight(phi, dt, sigma)
         theta_hat = theta_hat + dt * gamma * float(np.sum(phi * innovation))
     lo = float(np.max(zeta)) / gains.max_depth_m
     hi = float(np.min(zeta)) / gains.min_depth_m

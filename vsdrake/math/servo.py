@@ -9,6 +9,14 @@ One call of :func:`servo_step` is what the controller does at each camera frame 
    ``beta`` slows the reference when the bounds would be exceeded;
 4. the observer's prediction for the next frame under the new twist.
 
+Under image noise (``config.noise_std > 0``, the noise the controller believes, in K's image
+units) the plane law filters its depth ratios and weights its adaptation by the excitation
+(:mod:`~vsdrake.math.depth`), and once the reference is at rest and the image error is within
+``settle_sigma`` noise standard deviations the feedback gain falls as ``k / (1 + n k T)``
+after ``n`` such frames (down to ``min_gain``): the camera then moves by the running mean of
+the measured error instead of following each frame's noise (back to ``k`` if the error grows
+beyond twice that level). With exact images (``noise_std == 0``) nothing of this is active.
+
 Used unchanged by the Drake controller system and by the plain numpy baseline loop.
 """
 
@@ -35,6 +43,8 @@ __all__ = [
     "ServoState",
     "initial_state",
     "servo_step",
+    "averaging_gain",
+    "sigma_normalised",
 ]
 
 DEPTH_MODES = ("plane", "point", "true", "constant")
@@ -57,6 +67,9 @@ class ControllerConfig:
     beta_ramp_s : a slowed reference regains full speed over at least this time [s].
     slow_reference : slow the reference when the bounds would be exceeded (default); if
         False the twist is only scaled into the bounds (comparison mode).
+    noise_std : image noise std the controller assumes (K's image units; 0: exact images).
+    settle_sigma : the error counts as at the noise level within this many noise std.
+    min_gain : lower bound of the averaging gain at rest under noise [1/s].
     """
 
     period_s: float = 0.04
@@ -71,6 +84,9 @@ class ControllerConfig:
     damping: float = 0.0
     beta_ramp_s: float = 0.5
     slow_reference: bool = True
+    noise_std: float = 0.0
+    settle_sigma: float = 4.0
+    min_gain: float = 0.05
 
     def __post_init__(self):
         for key in (
@@ -86,6 +102,10 @@ class ControllerConfig:
                 raise ValueError(f"ControllerConfig.{key} must be a positive number, got {value}")
         if self.depth_mode not in DEPTH_MODES:
             raise ValueError(f"depth_mode must be one of {DEPTH_MODES}, got {self.depth_mode!r}")
+        if not (np.isfinite(self.noise_std) and self.noise_std >= 0.0):
+            raise ValueError(f"ControllerConfig.noise_std must be >= 0, got {self.noise_std}")
+        if not (self.settle_sigma > 0.0 and self.min_gain > 0.0):
+            raise ValueError("ControllerConfig.settle_sigma and min_gain must be > 0")
         if self.damping < 0.0 or self.rcond < 0.0:
             raise ValueError("ControllerConfig.damping and rcond must be >= 0")
 
@@ -151,6 +171,9 @@ class ServoState:
     rho_hat : (N,) per-point inverse depths [1/m] (``point`` mode).
     s_hat : (N, 2) observer's predicted normalised features for the next frame.
     depth_estimate : (N,) depths used at the last update [m].
+    zeta : (N,) filtered depth ratios (``plane`` mode under noise; NaN before the first frame).
+    zeta_var : their variance (of ``log zeta``).
+    rest_frames : frames since the error settled at the noise level (gain averaging).
     """
 
     V_WC_C: np.ndarray
@@ -159,6 +182,9 @@ class ServoState:
     rho_hat: np.ndarray
     s_hat: np.ndarray
     depth_estimate: np.ndarray
+    zeta: np.ndarray | None = None
+    zeta_var: float = 0.0
+    rest_frames: float = 0.0
 
 
 def initial_state(model: ServoModel, config: ControllerConfig) -> ServoState:
@@ -172,7 +198,33 @@ def initial_state(model: ServoModel, config: ControllerConfig) -> ServoState:
         rho_hat=c / d_hat,
         s_hat=model.m_initial[:, :2].copy(),
         depth_estimate=d_hat / c,
+        zeta=np.full(model.num_points, np.nan),
     )
+
+
+def sigma_normalised(model: ServoModel, config: ControllerConfig) -> float:
+    """The assumed image noise in normalised units (``noise_std`` over the focal length)."""
+    return config.noise_std / float(np.sqrt(model.K[0, 0] * model.K[1, 1]))
+
+
+def averaging_gain(config: ControllerConfig, rest_frames: float) -> float:
+    """Feedback gain after ``rest_frames`` frames at the noise level: ``k / (1 + n k T)``,
+    at least ``min_gain`` (``k`` itself for ``n = 0``)."""
+    k = config.gain
+    if rest_frames <= 0.0:
+        return k
+    return max(min(config.min_gain, k), k / (1.0 + rest_frames * k * config.period_s))
+
+
+def _rest_frames(config, sigma, state, error_n, xd_dot) -> float:
+    """Update of the count of frames at rest at the noise level (0 without noise)."""
+    if sigma <= 0.0 or state.time_scale < 1.0 or np.any(xd_dot != 0.0):
+        return 0.0
+    level = config.settle_sigma * sigma
+    e = float(np.max(np.abs(error_n)))
+    if e < level:
+        return state.rest_frames + 1.0
+    return 0.0 if e > 2.0 * level else state.rest_frames
 
 
 def servo_step(
@@ -211,10 +263,15 @@ def servo_step(
     x_n = normalize(K, p)
     mode = config.depth_mode
     theta_hat, rho_hat = state.theta_hat, state.rho_hat
+    sigma = sigma_normalised(model, config)
+    zeta, zeta_var = state.zeta, state.zeta_var
     if mode == "plane":
-        zeta = model.depth_ratios(p)
+        zeta, zeta_var = dep.filter_depth_ratios(
+            state.zeta, state.zeta_var, model.depth_ratios(p), x_n, state.V_WC_C, theta_hat,
+            T, sigma,
+        )
         theta_hat, innovation = dep.plane_correct(
-            theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g
+            theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g, sigma
         )
         Z = zeta / theta_hat
     elif mode == "point":
@@ -233,11 +290,13 @@ def servo_step(
     error = np.asarray(features_desired, dtype=float) - x
     xd_dot = np.asarray(features_desired_dot, dtype=float) if config.feedforward else 0.0 * x
     beta_cap = min(1.0, state.time_scale + T / config.beta_ramp_s)
+    error_n = error.reshape(-1, 2) / np.array([K[0, 0], K[1, 1]])
+    rest = _rest_frames(config, sigma, state, error_n, xd_dot)
     V, beta = bounded_twist(
         J_pinv,
         error,
         xd_dot,
-        config.gain,
+        averaging_gain(config, rest),
         config.max_angular_speed_radps,
         config.max_linear_speed_mps,
         beta_cap,
@@ -258,4 +317,7 @@ def servo_step(
         rho_hat=rho_hat,
         s_hat=s_hat,
         depth_estimate=Z,
+        zeta=zeta,
+        zeta_var=zeta_var,
+        rest_frames=rest,
     )

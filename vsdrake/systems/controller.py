@@ -71,7 +71,9 @@ class AdaptiveIBVSController(LeafSystem):
 
     @staticmethod
     def _pack_observer(s: ServoState) -> np.ndarray:
-        return np.concatenate([[s.theta_hat], s.rho_hat, s.s_hat.ravel()])
+        return np.concatenate(
+            [[s.theta_hat], s.rho_hat, s.s_hat.ravel(), s.zeta, [s.zeta_var, s.rest_frames]]
+        )
 
     def _state(self, context) -> ServoState:
         n = self._model.num_points
@@ -81,7 +83,10 @@ class AdaptiveIBVSController(LeafSystem):
             time_scale=context.get_discrete_state(self._beta).GetAtIndex(0),
             theta_hat=obs[0],
             rho_hat=obs[1 : 1 + n].copy(),
-            s_hat=obs[1 + n :].reshape(n, 2).copy(),
+            s_hat=obs[1 + n : 1 + 3 * n].reshape(n, 2).copy(),
+            zeta=obs[1 + 3 * n : 1 + 4 * n].copy(),
+            zeta_var=obs[1 + 4 * n],
+            rest_frames=obs[2 + 4 * n],
             depth_estimate=context.get_discrete_state(self._depth).value().copy(),
         )
 
