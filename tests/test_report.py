@@ -65,7 +65,10 @@ def test_task_geometry_of_a_pure_roll_and_a_pure_approach():
     np.testing.assert_allclose(rots, [90.0, 150.0, 170.0, 180.0], atol=1e-6)
 
 
-def _record(errors_m, errors_deg, dt=0.1) -> SimulationRecord:
+OLD_TOLERANCES = {"position_m": 1e-3, "relative": 0.0, "rotation_deg": 0.1}
+
+
+def _record(errors_m, errors_deg, dt=0.1, tolerances=None) -> SimulationRecord:
     """A record whose camera is ``errors_m`` along x and ``errors_deg`` about z off the goal."""
     X_WO = se3.pose(se3.rotation_x(0.3), [1.0, -2.0, 0.5])
     X_OC_des = se3.pose(se3.rotation_z(0.2), [0.1, 0.0, -1.0])
@@ -89,7 +92,9 @@ def _record(errors_m, errors_deg, dt=0.1) -> SimulationRecord:
         time_scale=z,
         depth_estimate=z,
         X_WC_vector=np.array(X_WC),
-        info={"X_WO": X_WO.tolist(), "X_OC_desired": X_OC_des.tolist()},
+        info={"X_WO": X_WO.tolist(), "X_OC_desired": X_OC_des.tolist(),
+              "points_O": np.zeros((4, 3)).tolist(),
+              "converged_tolerances": tolerances or OLD_TOLERANCES},
     )
 
 
@@ -100,6 +105,14 @@ def test_time_to_converge_is_the_start_of_the_final_stay_within_tolerance():
     assert time_to_converge(_record([5e-4] * 3, [0.0] * 3)) == 0.0
     assert time_to_converge(_record([5e-4, 5e-4, 2e-3], [0.0] * 3)) is None
     assert time_to_converge(_record([5e-4, 5e-4], [0.0, 0.15])) is None
+
+
+def test_converged_tolerance_relative_to_the_distance():
+    # the goal is 1.005 m from the target centroid: 0.5% of it is 5.02 mm
+    rel = {"position_m": 1e-3, "relative": 5e-3, "rotation_deg": 0.5}
+    assert time_to_converge(_record([4.9e-3] * 3, [0.4] * 3, tolerances=rel)) == 0.0
+    assert time_to_converge(_record([5.1e-3] * 3, [0.0] * 3, tolerances=rel)) is None
+    assert time_to_converge(_record([4.9e-3] * 3, [0.0] * 3)) is None  # 1 mm absolute only
 
 
 def test_run_task_adds_geometry_and_time_to_converge():

@@ -19,13 +19,36 @@ __all__ = [
     "time_to_converge",
     "task_geometry",
     "CONVERGED_POSITION_M",
+    "CONVERGED_RELATIVE",
+    "converged_tolerances",
     "CONVERGED_ROTATION_DEG",
     "STATUSES",
 ]
 
+#: Default tolerances of status ``converged`` (see ``RunOptions``): position within
+#: ``max(CONVERGED_POSITION_M, CONVERGED_RELATIVE * distance)``, rotation within
+#: ``CONVERGED_ROTATION_DEG``; a record's ``info["converged_tolerances"]`` overrides them.
 CONVERGED_POSITION_M = 1e-3
-CONVERGED_ROTATION_DEG = 0.1
+CONVERGED_RELATIVE = 5e-3
+CONVERGED_ROTATION_DEG = 0.5
 STATUSES = ("converged", "not_converged", "target_lost", "error")
+
+
+def converged_tolerances(record: SimulationRecord) -> dict:
+    """The record's ``converged`` tolerances, with ``position_limit_m`` for its task: the
+    larger of the absolute one and the relative one times the distance from the desired
+    camera to the target centroid (ground truth)."""
+    tol = {
+        "position_m": CONVERGED_POSITION_M,
+        "relative": CONVERGED_RELATIVE,
+        "rotation_deg": CONVERGED_ROTATION_DEG,
+    }
+    tol.update(record.info.get("converged_tolerances") or {})
+    X_des = np.asarray(record.info["X_OC_desired"], dtype=float)
+    c = np.asarray(record.info["points_O"], dtype=float).mean(axis=0)
+    tol["distance_m"] = float(np.linalg.norm(X_des[:3, 3] - c))
+    tol["position_limit_m"] = max(tol["position_m"], tol["relative"] * tol["distance_m"])
+    return tol
 def plane_distance(X_OC: np.ndarray, points_O: np.ndarray) -> float:
     """True distance [m] from the camera centre to the target plane (ground truth)."""
     P = np.asarray(points_O, dtype=float)
@@ -52,19 +75,20 @@ def _point_errors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def time_to_converge(record: SimulationRecord) -> float | None:
     """First sample time [s] after which the camera stays within the convergence tolerances.
 
-    The tolerances are :data:`CONVERGED_POSITION_M` and :data:`CONVERGED_ROTATION_DEG` of the
+    The tolerances are those of :func:`converged_tolerances` about the
     true desired pose ``info["X_OC_desired"]``, checked at every logged sample (camera
     rate) from ``record.X_WC_vector`` and ``record.X_WO``. ``None`` if the last sample is
     not within them (the run did not converge).
     """
     X_OW = invert_pose(record.X_WO)
     X_des = np.asarray(record.info["X_OC_desired"], dtype=float)
+    tol = converged_tolerances(record)
     inside = np.empty(len(record.t), dtype=bool)
     for k, x in enumerate(record.X_WC_vector):
         X_OC = X_OW @ pose_matrix_from_vector(x)
         pos = np.linalg.norm(X_OC[:3, 3] - X_des[:3, 3])
         rot = np.rad2deg(rotation_angle_between(X_OC[:3, :3], X_des[:3, :3]))
-        inside[k] = pos < CONVERGED_POSITION_M and rot < CONVERGED_ROTATION_DEG
+        inside[k] = pos < tol["position_limit_m"] and rot < tol["rotation_deg"]
     if not inside.size or not inside[-1]:
         return None
     outside = np.flatnonzero(~inside)
@@ -93,8 +117,10 @@ def compute_metrics(record: SimulationRecord) -> dict:
     """The result entry of one run (keys of interfaces.md ``vsdrake run``).
 
     ``status`` is taken from ``record.info["status"]`` when the run stopped early
-    (``target_lost``/``error``), otherwise ``converged`` if the final camera is within
-    :data:`CONVERGED_POSITION_M` and :data:`CONVERGED_ROTATION_DEG` of the desired pose.
+    (``target_lost``/``error``), otherwise ``converged`` if the final camera is within the
+    tolerances of :func:`converged_tolerances` of the desired pose; those are recorded as
+    ``converged_tolerances`` (with the task's ``distance_m`` and ``position_limit_m``), and
+    the final position error relative to that distance as ``final_position_error_rel``.
     """
     info = record.info
     K = np.asarray(info["K_true"], dtype=float)
@@ -113,8 +139,9 @@ def compute_metrics(record: SimulationRecord) -> dict:
     else:
         final_feat = float("inf")
     status = info.get("status", "")
+    tol = converged_tolerances(record)
     if status not in ("target_lost", "error"):
-        ok = pos_err < CONVERGED_POSITION_M and rot_err < CONVERGED_ROTATION_DEG
+        ok = pos_err < tol["position_limit_m"] and rot_err < tol["rotation_deg"]
         status = "converged" if ok else "not_converged"
     in_front = record.depth > 0.0
     outside = (record.visible < 0.5) & in_front
@@ -128,6 +155,9 @@ def compute_metrics(record: SimulationRecord) -> dict:
         "converged": status == "converged",
         "final_position_error_m": pos_err,
         "final_rotation_error_deg": rot_err,
+        "final_position_error_rel": pos_err / tol["distance_m"],
+        "converged_tolerances": tol,
+        "noise_std": float(info.get("noise_std", 0.0)),
         "final_feature_error": final_feat,
         "started_outside_image": bool(np.any(outside[0])),
         "left_image": bool(np.any(outside[1:])),

@@ -4,8 +4,17 @@ The simulation stops at the plan's end plus a settling time, or earlier when
 
 - a target point goes behind the camera (status ``target_lost``);
 - a point leaves the image and ``on_leave_image == "stop"`` (status ``target_lost``);
-- the image error has stayed below ``image_tolerance`` at rest after the plan ended (the
-  run is over; the status is then judged from the true final pose by the metrics).
+- the image error has settled after the plan ended (the run is over; the status is then
+  judged from the true final pose by the metrics, with the tolerances of
+  :class:`RunOptions`):
+
+  * exact images: the error has stayed below ``image_tolerance`` for ``hold_time_s``;
+  * image noise of std ``sigma`` (normalised units: the camera's, or the controller's
+    assumed noise if larger): the error has stayed below the noise-consistent level
+    ``image_tolerance + settle_sigma * sigma`` for ``settle_window_s`` (the controller
+    averages the noise meanwhile), or its mean over the last ``settle_window_s`` is no
+    longer below ``plateau_ratio`` times its mean over the window before (it has stopped
+    decreasing, e.g. a calibration error or a local minimum).
 
 A controller exception (e.g. NaN measurements) ends the run with status ``error``; the logs
 up to that point are kept in the record either way.
@@ -50,6 +59,16 @@ class RunOptions:
         twist is held constant over a period, so a third-order step is accurate to ~1e-9 m);
         otherwise error-controlled with ``accuracy``.
     accuracy : integrator target accuracy (error-controlled mode).
+    settle_sigma : under noise, the error is settled below ``image_tolerance`` plus this many
+        noise standard deviations (max over the points and coordinates) ...
+    settle_window_s : ... for this long [s]; also the window of the plateau rule.
+    plateau_ratio : under noise, stop when the window's mean error is no longer below this
+        fraction of the previous window's mean.
+    converged_position_m : ``converged`` needs the final camera position within
+        ``max(converged_position_m, converged_relative * distance)`` of the goal, with
+        ``distance`` from the desired camera to the target centroid [m] ...
+    converged_relative : ... (a fraction of the distance) ...
+    converged_rotation_deg : ... and the rotation within this angle [deg].
     """
 
     settle_time_s: float = 8.0
@@ -61,6 +80,12 @@ class RunOptions:
     integrator: str = "runge_kutta3"
     fixed_step: bool = True
     accuracy: float = 1e-8
+    settle_sigma: float = 4.0
+    settle_window_s: float = 4.0
+    plateau_ratio: float = 0.9
+    converged_position_m: float = 1e-3
+    converged_relative: float = 5e-3
+    converged_rotation_deg: float = 0.5
 
     def __post_init__(self):
         if self.on_leave_image not in ("stop", "continue"):
@@ -69,6 +94,23 @@ class RunOptions:
             )
         if not self.settle_time_s >= 0.0 or not self.image_tolerance > 0.0:
             raise ValueError("settle_time_s must be >= 0 and image_tolerance > 0")
+        for key in ("settle_sigma", "settle_window_s", "converged_rotation_deg"):
+            if not (np.isfinite(getattr(self, key)) and getattr(self, key) > 0.0):
+                raise ValueError(f"{key} must be > 0, got {getattr(self, key)}")
+        if not 0.0 < self.plateau_ratio <= 1.0:
+            raise ValueError(f"plateau_ratio must be in (0, 1], got {self.plateau_ratio}")
+        if not (self.converged_position_m >= 0.0 and self.converged_relative >= 0.0):
+            raise ValueError("converged_position_m and converged_relative must be >= 0")
+        if self.converged_position_m == 0.0 and self.converged_relative == 0.0:
+            raise ValueError("converged_position_m and converged_relative are both 0")
+
+    def converged_tolerances(self) -> dict:
+        """The tolerances of status ``converged`` (recorded in every result)."""
+        return {
+            "position_m": self.converged_position_m,
+            "relative": self.converged_relative,
+            "rotation_deg": self.converged_rotation_deg,
+        }
 
 
 class _Monitor:
@@ -87,6 +129,10 @@ class _Monitor:
         self.visible_port = self.camera.GetOutputPort("visible")
         self.error_port = self.controller.GetOutputPort("feature_error")
         self.reason, self.status, self.quiet_since = "", "", None
+        sigma = max(loop.scenario.noise_std, getattr(loop.config, "noise_std", 0.0))
+        self.sigma = sigma * self.scale  # normalised units
+        self.window = max(1, int(round(options.settle_window_s / self.period)))
+        self.errors: list[float] = []  # per frame after the plan ended (noise only)
 
     def __call__(self, root_context) -> EventStatus:
         d = self.loop.diagram
@@ -120,16 +166,40 @@ class _Monitor:
         phase = 1.0
         if self.phase_port is not None:
             phase = self.phase_port.Eval(self.ref_ctx)[0]
-        if phase >= 1.0:
-            err = self.error_port.Eval(self.ctrl_ctx)
-            if np.max(np.abs(err)) * self.scale < self.options.image_tolerance and t > 0.0:
-                self.quiet_since = t if self.quiet_since is None else self.quiet_since
-                if t - self.quiet_since >= self.options.hold_time_s:
-                    self.reason = f"image error below tolerance since t={self.quiet_since:.3f} s"
-                    return EventStatus.ReachedTermination(d, self.reason)
-            else:
-                self.quiet_since = None
+        if phase >= 1.0 and t > 0.0:
+            e = float(np.max(np.abs(self.error_port.Eval(self.ctrl_ctx)))) * self.scale
+            if self._settled(t, e):
+                return EventStatus.ReachedTermination(d, self.reason)
         return EventStatus.Succeeded()
+
+    def _settled(self, t: float, e: float) -> bool:
+        """The stop rule of the module docstring for one frame's error ``e`` (rad)."""
+        o = self.options
+        level = o.image_tolerance + o.settle_sigma * self.sigma
+        hold = o.hold_time_s if self.sigma == 0.0 else o.settle_window_s
+        if e < level:
+            self.quiet_since = t if self.quiet_since is None else self.quiet_since
+            if t - self.quiet_since >= hold - 1e-9:
+                self.reason = (
+                    f"image error below {level:.3g} rad since t={self.quiet_since:.3f} s"
+                )
+                return True
+        else:
+            self.quiet_since = None
+        if self.sigma == 0.0:
+            return False
+        self.errors.append(e)
+        w = self.window
+        if len(self.errors) >= 2 * w:
+            last = float(np.mean(self.errors[-w:]))
+            before = float(np.mean(self.errors[-2 * w : -w]))
+            if last >= o.plateau_ratio * before:
+                self.reason = (
+                    f"image error no longer decreasing at t={t:.3f} s (mean {last:.3g} rad "
+                    f"over the last {o.settle_window_s:g} s, {before:.3g} before)"
+                )
+                return True
+        return False
 
 
 def record_from_logs(loop, context, info: dict) -> SimulationRecord:
@@ -209,6 +279,8 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
             if loop.plan is not None
             else None
         ),
+        "converged_tolerances": options.converged_tolerances(),
+        "noise_std": sc.noise_std,
         "wall_time_s": wall,
         "control_steps": int(round(context.get_time() / cfg.period_s)) + 1,
     }
