@@ -35,10 +35,19 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
                    help="fix the plan duration [s] (default: from the velocity bounds)")
     g.add_argument("--policy", choices=("margin", "paper"), default="margin",
                    help="plan candidate choice")
-    g.add_argument("--noise", type=float, default=0.0, help="image noise std (image units)")
+    g.add_argument("--noise", type=float, default=None,
+                   help="image noise std in K's image units (default: the camera's noise_px "
+                        "times its pixel_size, 0 when the task file gives none)")
+    g.add_argument("--noise-px", type=float, default=None,
+                   help="image noise std in pixels (needs the camera's pixel_size in the task "
+                        "file)")
     g.add_argument("--seed", type=int, default=0, help="noise seed")
     g.add_argument("--focal-error", type=float, default=0.0,
                    help="relative error of the focal length the controller believes")
+    g.add_argument("--principal-point-error", type=float, nargs="+", default=None,
+                   metavar=("DU", "DV"),
+                   help="offset of the principal point the planner and controller believe, in "
+                        "K's image units (one number: the same for u and v)")
 
 
 def config_from_args(args, method: str = "planned") -> RunConfig:
@@ -59,13 +68,14 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         opts = RunOptions(settle_time_s=args.settle_time,
                           on_leave_image=args.on_leave_image,
                           max_time_s=args.max_time,
-                          image_tolerance=args.image_tolerance)
+                          image_tolerance=args.image_tolerance,
+                          **settle_options_from_args(args))
     return RunConfig(
         method=method,
         controller=ctrl,
         options=opts,
         plant=getattr(args, "plant", "free"),
-        noise_std=args.noise,
+        **noise_from_args(args),
         seed=args.seed,
         focal_error=args.focal_error,
         duration_s=args.duration,
@@ -76,9 +86,73 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
     )
 
 
+def noise_from_args(args) -> dict:
+    """``noise_std``, ``noise_px`` and ``principal_point_error`` of :class:`RunConfig` from
+    ``--noise``, ``--noise-px``, ``--principal-point-error`` (validated, option names)."""
+    if args.noise is not None and args.noise_px is not None:
+        raise ValueError("--noise (K's units) and --noise-px (pixels): give one of them")
+    for name, value in (("--noise", args.noise), ("--noise-px", args.noise_px)):
+        if value is not None and not value >= 0.0:
+            raise ValueError(f"{name} must be >= 0, got {value}")
+    pp = args.principal_point_error or [0.0, 0.0]
+    if len(pp) == 1:
+        pp = [pp[0], pp[0]]
+    if len(pp) != 2:
+        raise ValueError(f"--principal-point-error takes one or two numbers, got {len(pp)}")
+    return {"noise_std": args.noise, "noise_px": args.noise_px,
+            "principal_point_error": tuple(pp)}
+
+
+def check_noise_px(suite, config: RunConfig) -> None:
+    """``--noise-px`` needs every task's camera to have a ``pixel_size`` (else exit 2)."""
+    if config.noise_px is None:
+        return
+    missing = [t.name for t in suite.tasks if suite.camera_for(t).pixel_size is None]
+    if missing:
+        raise ValueError(
+            f"--noise-px needs the camera's pixel_size (the size of one pixel in K's image "
+            f"units, e.g. 1e-5 for a 10 um pixel with K in metres) in the task file; task "
+            f"{missing[0]!r}" + (f" and {len(missing) - 1} more" if len(missing) > 1 else "")
+            + " has none. Add camera.pixel_size or give --noise in K's units"
+        )
+
+
+def add_settle_arguments(r: argparse.ArgumentParser) -> None:
+    """Stop rule under noise and the tolerances of status ``converged`` (``run``, ``sweep``)."""
+    d = RunOptions()
+    g = r.add_argument_group("termination and status")
+    g.add_argument("--settle-window", type=float, default=d.settle_window_s,
+                   help="under noise, stop once the image error has been at the noise level "
+                        "(or no longer decreasing) for this long [s] (default %(default)s)")
+    g.add_argument("--settle-sigma", type=float, default=d.settle_sigma,
+                   help="the noise level: this many noise std (default %(default)s)")
+    g.add_argument("--converged-position-m", type=float, default=d.converged_position_m,
+                   help="converged: position within the larger of this [m] (default "
+                        "%(default)s) ...")
+    g.add_argument("--converged-relative", type=float, default=d.converged_relative,
+                   help="... and this fraction of the goal's distance to the target "
+                        "(default %(default)s) ...")
+    g.add_argument("--converged-rotation-deg", type=float, default=d.converged_rotation_deg,
+                   help="... and rotation within this [deg] (default %(default)s)")
+
+
+def settle_options_from_args(args) -> dict:
+    """The :class:`RunOptions` fields of :func:`add_settle_arguments` (if present)."""
+    keys = {"settle_window": "settle_window_s", "settle_sigma": "settle_sigma",
+            "converged_position_m": "converged_position_m",
+            "converged_relative": "converged_relative",
+            "converged_rotation_deg": "converged_rotation_deg"}
+    opts = {}
+    for arg, field_name in keys.items():
+        if hasattr(args, arg):
+            opts[field_name] = getattr(args, arg)
+    return opts
+
+
 def cmd_plan(args) -> int:
     suite = load_tasks(args.tasks)
     config = config_from_args(args)
+    check_noise_px(suite, config)
     if args.samples < 2:
         raise ValueError(f"--samples must be >= 2, got {args.samples}")
     plans = []
@@ -107,6 +181,7 @@ def cmd_run(args) -> int:
 
     suite = load_tasks(args.tasks)
     config = config_from_args(args, args.method)
+    check_noise_px(suite, config)
 
     def progress(done: int, total: int, r: dict) -> None:
         print(f"[{done}/{total}] {r['name']}: {r['status']}", flush=True)
@@ -141,7 +216,16 @@ def cmd_tasks(args) -> int:
     from vsdrake.tasks.suites import random_suite
 
     if args.kind == "random":
-        suite = random_suite(args.n, args.seed, distance_m=(args.distance_min, args.distance_max),
+        from dataclasses import replace as _replace
+
+        from vsdrake.tasks.suites import DEFAULT_CAMERA, PAPER_CAMERA
+
+        camera = PAPER_CAMERA if args.camera == "paper" else DEFAULT_CAMERA
+        if args.pixel_size is not None or args.camera_noise_px:
+            camera = _replace(camera, pixel_size=args.pixel_size,
+                              noise_px=args.camera_noise_px)  # validated by CameraModel
+        suite = random_suite(args.n, args.seed, camera=camera,
+                             distance_m=(args.distance_min, args.distance_max),
                              cone_deg=args.cone_deg, roll_deg=args.roll_deg,
                              tilt_deg=args.tilt_deg, margin_fraction=args.margin,
                              max_tries=args.max_tries)
@@ -215,6 +299,7 @@ def add_run_parser(sub) -> None:
                    help="keep the results in OUT.jsonl and run only the missing tasks")
     r.add_argument("-q", "--quiet", action="store_true", help="no line per finished task")
     add_controller_arguments(r)
+    add_settle_arguments(r)
     r.set_defaults(func=cmd_run)
 
 
@@ -247,6 +332,15 @@ def add_tasks_parser(sub) -> None:
                      help="reject views with a point within this fraction of the image size "
                           "of the border")
     rnd.add_argument("--max-tries", type=int, default=1000, help="draws per view before failing")
+    rnd.add_argument("--camera", choices=("default", "pixel", "paper"), default="default",
+                     help="default/pixel: 1280 x 960 px, f = 800 px; paper: the paper's camera "
+                          "(f = 10 mm, 10 mm sensor, K in metres)")
+    rnd.add_argument("--pixel-size", type=float, default=None,
+                     help="camera.pixel_size: one pixel in K's image units (1e-5 for a 10 um "
+                          "pixel with --camera paper; 1 with K in pixels)")
+    rnd.add_argument("--camera-noise-px", type=float, default=0.0,
+                     help="camera.noise_px: the camera's image noise std [px] (needs "
+                          "--pixel-size)")
     rnd.set_defaults(func=cmd_tasks)
     blt = kinds.add_parser("builtin", help="a shipped suite: " + ", ".join(BUILTIN_SUITES))
     blt.add_argument("name", choices=BUILTIN_SUITES)

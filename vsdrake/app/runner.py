@@ -17,7 +17,8 @@ from vsdrake.math.servo import ControllerConfig
 from vsdrake.sim.simulate import RunOptions
 from vsdrake.tasks import Task, TaskSuite
 
-__all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "METHODS", "PLANTS"]
+__all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "task_noise_std", "believed_K",
+           "controller_for", "METHODS", "PLANTS"]
 
 log = logging.getLogger(__name__)
 METHODS = ("planned", "classical")
@@ -34,8 +35,12 @@ class RunConfig:
     controller : controller settings (rate, gains, bounds, depth mode, ``d^_i`` guess).
     options : simulation options (settling time, field-of-view policy, integrator).
     plant : ``"free"`` (free-flying camera) or ``"arm"`` (camera on a 6-joint arm).
-    noise_std : image noise std (image units); seed : its seed.
+    noise_std : image noise std in K's image units (None: from ``noise_px``, else the
+        camera's ``noise_px``, else 0; see :func:`task_noise_std`); seed : its seed.
+    noise_px : image noise std in pixels (needs the camera's ``pixel_size``; None: unused).
     focal_error : relative error of the believed focal lengths (calibration error).
+    principal_point_error : ``(du, dv)`` offset of the believed principal point, in K's image
+        units (calibration error).
     duration_s : fixes the plan duration (None: from the velocity bounds).
     policy : plan candidate choice (``"margin"`` or ``"paper"``).
     save_logs : directory for the ``.npz`` records (None: not saved).
@@ -49,9 +54,11 @@ class RunConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     options: RunOptions = field(default_factory=RunOptions)
     plant: str = "free"
-    noise_std: float = 0.0
+    noise_std: float | None = None
     seed: int = 0
     focal_error: float = 0.0
+    noise_px: float | None = None
+    principal_point_error: tuple[float, float] = (0.0, 0.0)
     duration_s: float | None = None
     policy: str = "margin"
     save_logs: str | None = None
@@ -63,19 +70,63 @@ class RunConfig:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.plant not in PLANTS:
             raise ValueError(f"plant must be one of {PLANTS}, got {self.plant!r}")
-        if self.noise_std < 0.0 or not np.isfinite(self.noise_std):
-            raise ValueError(f"noise_std must be >= 0, got {self.noise_std}")
+        for key in ("noise_std", "noise_px"):
+            value = getattr(self, key)
+            if value is not None and (not np.isfinite(value) or value < 0.0):
+                raise ValueError(f"{key} must be >= 0, got {value}")
+        if self.noise_std is not None and self.noise_px is not None:
+            raise ValueError("give the image noise either in K's units or in pixels, not both")
+        pp = tuple(float(x) for x in self.principal_point_error)
+        if len(pp) != 2 or not np.all(np.isfinite(pp)):
+            raise ValueError(f"principal_point_error must be two numbers, got {pp}")
+        object.__setattr__(self, "principal_point_error", pp)
         if not -0.5 < self.focal_error < 0.5:
             raise ValueError(f"focal_error must be in (-0.5, 0.5), got {self.focal_error}")
 
 
-def _believed_K(K: np.ndarray, focal_error: float) -> np.ndarray | None:
-    if focal_error == 0.0:
+def _believed_K(K: np.ndarray, focal_error: float, pp_error=(0.0, 0.0)) -> np.ndarray | None:
+    if focal_error == 0.0 and not any(pp_error):
         return None
     K = np.array(K, dtype=float)
     K[0, 0] *= 1.0 + focal_error
     K[1, 1] *= 1.0 + focal_error
+    K[0, 2] += pp_error[0]
+    K[1, 2] += pp_error[1]
     return K
+
+
+def believed_K(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray | None:
+    """The intrinsics the planner and controller believe for ``task`` (None: the true ones):
+    the camera's K with ``config.focal_error`` and ``config.principal_point_error``."""
+    return _believed_K(suite.camera_for(task).K, config.focal_error,
+                       config.principal_point_error)
+
+
+def task_noise_std(suite: TaskSuite, task: Task, config: RunConfig) -> float:
+    """The image noise std of ``task`` in K's image units.
+
+    ``config.noise_std`` if given (not None; 0 means exact images); else
+    ``config.noise_px`` times the camera's ``pixel_size`` (``ValueError`` naming the task if
+    the camera has none); else the camera's own ``noise_px`` (``camera.noise_std``, 0 if none).
+    """
+    camera = suite.camera_for(task)
+    if config.noise_std is not None:
+        return float(config.noise_std)
+    if config.noise_px is not None:
+        if camera.pixel_size is None:
+            raise ValueError(
+                f"task {task.name!r}: --noise-px needs the camera's pixel_size (the size of "
+                "one pixel in K's image units) in the task file; give --noise in K's units "
+                "instead"
+            )
+        return float(config.noise_px) * camera.pixel_size
+    return float(camera.noise_std)
+
+
+def controller_for(suite: TaskSuite, task: Task, config: RunConfig) -> ControllerConfig:
+    """The controller settings of ``task``: ``config.controller`` with the task's noise level
+    (what the controller assumes; 0 for exact images)."""
+    return replace(config.controller, noise_std=task_noise_std(suite, task, config))
 
 
 def replay_path(template: str | Path, task_name: str) -> Path:
@@ -102,7 +153,8 @@ def _planned_path_O(
     from vsdrake.tasks.scenario import scenario_from_task
 
     try:
-        plan, _ = plan_scenario(scenario_from_task(suite, task), config.controller,
+        plan, _ = plan_scenario(scenario_from_task(suite, task),
+                                controller_for(suite, task, config),
                                 duration_s=config.duration_s, policy=config.policy)
     except ValueError:
         return None
@@ -134,20 +186,21 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
         factory, X_WO = arm_task_setup(task, meshcat=meshcat, path_O=path)
     if replay is not None:
         factory = replay.wrap(factory)
+    controller = controller_for(suite, task, config)
     sc = scenario_from_task(
         suite,
         task,
         X_WO=X_WO,
-        K_believed=_believed_K(suite.camera_for(task).K, config.focal_error),
-        noise_std=config.noise_std,
+        K_believed=believed_K(suite, task, config),
+        noise_std=controller.noise_std,
         seed=config.seed,
     )
     kw = {} if factory is None else {"camera_plant_factory": factory}
     if config.method == "planned":
         return build_planned_ibvs(
-            sc, config.controller, duration_s=config.duration_s, policy=config.policy, **kw
+            sc, controller, duration_s=config.duration_s, policy=config.policy, **kw
         )
-    return build_classical_ibvs(sc, config.controller, **kw)
+    return build_classical_ibvs(sc, controller, **kw)
 
 
 def _error_result(task: Task, config: RunConfig, err: Exception, wall: float) -> dict:
@@ -226,15 +279,16 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
     from diagrams.servo_loops import plan_scenario
     from vsdrake.tasks.scenario import scenario_from_task
 
+    controller = controller_for(suite, task, config)
     sc = scenario_from_task(
         suite,
         task,
-        noise_std=config.noise_std,
+        noise_std=controller.noise_std,
         seed=config.seed,
-        K_believed=_believed_K(suite.camera_for(task).K, config.focal_error),
+        K_believed=believed_K(suite, task, config),
     )
     plan, dec = plan_scenario(
-        sc, config.controller, duration_s=config.duration_s, policy=config.policy
+        sc, controller, duration_s=config.duration_s, policy=config.policy
     )
     ref = plan.sample(np.linspace(0.0, plan.duration_s, samples))
     return {
