@@ -16,8 +16,9 @@ from vsdrake.tasks import TaskFileError, load_tasks
 log = logging.getLogger("vsdrake")
 
 
-def add_controller_arguments(p: argparse.ArgumentParser) -> None:
-    """Options shared by ``plan``, ``run`` and ``bench``."""
+def add_controller_arguments(p: argparse.ArgumentParser, calibration: bool = True) -> None:
+    """Options shared by ``plan``, ``run`` and ``sweep`` (``sweep`` takes grids of the noise
+    and calibration errors instead: ``calibration=False``)."""
     d = ControllerConfig()
     g = p.add_argument_group("controller and plan")
     g.add_argument("--rate", type=float, default=1.0 / d.period_s, help="camera/control rate [Hz]")
@@ -35,6 +36,9 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
                    help="fix the plan duration [s] (default: from the velocity bounds)")
     g.add_argument("--policy", choices=("margin", "paper"), default="margin",
                    help="plan candidate choice")
+    if not calibration:
+        g.add_argument("--seed", type=int, default=0, help="noise seed")
+        return
     g.add_argument("--noise", type=float, default=None,
                    help="image noise std in K's image units (default: the camera's noise_px "
                         "times its pixel_size, 0 when the task file gives none)")
@@ -395,9 +399,16 @@ def add_bench_parser(sub) -> None:
     b.set_defaults(func=cmd_bench)
 
 
+def add_sweep_parser(sub) -> None:
+    """``vsdrake sweep`` (see :mod:`vsdrake.app.sweep`)."""
+    from vsdrake.app.sweep import add_parser
+
+    add_parser(sub)
+
+
 #: Adds one subcommand each; extend with another ``add_*_parser(sub)``.
 SUBCOMMANDS = [add_plan_parser, add_run_parser, add_tasks_parser, add_report_parser,
-               add_bench_parser]
+               add_bench_parser, add_sweep_parser]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,65 @@
+"""Plots of ``vsdrake sweep``: success rate and final errors against the image noise."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_sweep"]
+
+
+def _series_label(row: dict) -> str:
+    label = row["method"]
+    if row["focal_error"]:
+        label += f", focal {100 * row['focal_error']:+g}%"
+    if row["principal_point_error"]:
+        label += f", pp {row['principal_point_error']:+g}"
+    return label
+
+
+def _y(rows, key, scale=1.0):
+    return np.array([np.nan if r["summary"][key] is None else scale * r["summary"][key]
+                     for r in rows])
+
+
+def plot_sweep(rows: list[dict], path: str | os.PathLike, *, noise_in_px: bool = True) -> Path:
+    """Three panels against the noise level, one line per method (and calibration error):
+    success rate [%]; final position error relative to the distance [%] (median solid, 90th
+    percentile dashed); final rotation error [deg] (likewise). Written to ``path``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    series: dict[str, list[dict]] = {}
+    for row in rows:
+        series.setdefault(_series_label(row), []).append(row)
+    fig = Figure(figsize=(13.0, 4.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_s, ax_p, ax_r = fig.subplots(1, 3)
+    for k, (label, rs) in enumerate(series.items()):
+        rs = sorted(rs, key=lambda r: r["noise"])
+        x = np.array([r["noise"] for r in rs])
+        color = f"C{k}"
+        ax_s.plot(x, _y(rs, "success_rate", 100.0), "o-", color=color, label=label)
+        ax_p.plot(x, _y(rs, "position_rel_median", 100.0), "o-", color=color,
+                  label=f"{label} median")
+        ax_p.plot(x, _y(rs, "position_rel_p90", 100.0), "s--", color=color,
+                  label=f"{label} 90th pct.")
+        ax_r.plot(x, _y(rs, "rotation_deg_median"), "o-", color=color, label=f"{label} median")
+        ax_r.plot(x, _y(rs, "rotation_deg_p90"), "s--", color=color, label=f"{label} 90th pct.")
+    xlabel = "image noise std [px]" if noise_in_px else "image noise std [K's units]"
+    ax_s.set_ylabel("converged [%]")
+    ax_s.set_ylim(-5.0, 105.0)
+    ax_p.set_ylabel("final position error [% of the distance]")
+    ax_r.set_ylabel("final rotation error [deg]")
+    for ax in (ax_p, ax_r):
+        ax.set_yscale("log")
+    for ax in (ax_s, ax_p, ax_r):
+        ax.set_xlabel(xlabel)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
