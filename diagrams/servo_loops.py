@@ -100,7 +100,7 @@ def plan_scenario(
         image_bounds=meas.image_bounds,
         policy=policy,
         limits=plan_limits_for(config, duration_s),
-        noise_std=scenario.noise_std,
+        noise_std=scenario.still_noise_std,
         pixel_size=meas.pixel_size,
     )
 
@@ -201,7 +201,7 @@ def build_classical_ibvs(
     meas = scenario.measurements
     # the homography only (no plan: classical IBVS must not depend on a feasible plan)
     dec = decompose_with_auxiliary(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
-                                   noise_std=scenario.noise_std, pixel_size=meas.pixel_size)
+                                   noise_std=scenario.still_noise_std, pixel_size=meas.pixel_size)
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     n2 = meas.p_desired.size

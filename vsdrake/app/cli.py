@@ -38,6 +38,7 @@ def add_controller_arguments(p: argparse.ArgumentParser, calibration: bool = Tru
                    help="plan candidate choice")
     if not calibration:
         g.add_argument("--seed", type=int, default=0, help="noise seed")
+        add_image_model_arguments(g)
         return
     g.add_argument("--noise", type=float, default=None,
                    help="image noise std in K's image units (default: the camera's noise_px "
@@ -46,12 +47,24 @@ def add_controller_arguments(p: argparse.ArgumentParser, calibration: bool = Tru
                    help="image noise std in pixels (needs the camera's pixel_size in the task "
                         "file)")
     g.add_argument("--seed", type=int, default=0, help="noise seed")
+    add_image_model_arguments(g)
     g.add_argument("--focal-error", type=float, default=0.0,
                    help="relative error of the focal length the controller believes")
     g.add_argument("--principal-point-error", type=float, nargs="+", default=None,
                    metavar=("DU", "DV"),
                    help="offset of the principal point the planner and controller believe, in "
                         "K's image units (one number: the same for u and v)")
+
+
+def add_image_model_arguments(g) -> None:
+    """``--desired-image`` and ``--still-frames``: how the images taken at rest are made."""
+    g.add_argument("--desired-image", choices=("exact", "measured"), default="exact",
+                   help="exact (default): the true camera's noise-free image at the goal "
+                        "(specified, or taught and averaged); measured: one noisy still image")
+    g.add_argument("--still-frames", type=int, default=RunConfig().still_frames,
+                   help="the images taken at rest (initial, auxiliary, a measured desired "
+                        "image) are the mean of this many frames (default %(default)s: 1 s "
+                        "at 25 Hz; 1: single frames)")
 
 
 def config_from_args(args, method: str = "planned") -> RunConfig:
@@ -81,6 +94,8 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         plant=getattr(args, "plant", "free"),
         **noise_from_args(args),
         seed=args.seed,
+        desired_image=args.desired_image,
+        still_frames=args.still_frames,
         focal_error=args.focal_error,
         duration_s=args.duration,
         policy=args.policy,

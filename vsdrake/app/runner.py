@@ -41,6 +41,10 @@ class RunConfig:
     focal_error : relative error of the believed focal lengths (calibration error).
     principal_point_error : ``(du, dv)`` offset of the believed principal point, in K's image
         units (calibration error).
+    desired_image : ``"exact"`` (the true camera's noise-free image at the goal) or
+        ``"measured"`` (a noisy still image); still_frames : the still images (taken at rest
+        before the motion) are the mean of this many frames (default 25: 1 s at 25 Hz; see
+        :func:`~vsdrake.tasks.scenario.scenario_from_task`).
     duration_s : fixes the plan duration (None: from the velocity bounds).
     policy : plan candidate choice (``"margin"`` or ``"paper"``).
     save_logs : directory for the ``.npz`` records (None: not saved).
@@ -59,6 +63,8 @@ class RunConfig:
     focal_error: float = 0.0
     noise_px: float | None = None
     principal_point_error: tuple[float, float] = (0.0, 0.0)
+    desired_image: str = "exact"
+    still_frames: int = 25
     duration_s: float | None = None
     policy: str = "margin"
     save_logs: str | None = None
@@ -80,6 +86,11 @@ class RunConfig:
         if len(pp) != 2 or not np.all(np.isfinite(pp)):
             raise ValueError(f"principal_point_error must be two numbers, got {pp}")
         object.__setattr__(self, "principal_point_error", pp)
+        if self.desired_image not in ("exact", "measured"):
+            raise ValueError(f"desired_image must be 'exact' or 'measured', got "
+                             f"{self.desired_image!r}")
+        if not (isinstance(self.still_frames, int) and self.still_frames >= 1):
+            raise ValueError(f"still_frames must be an integer >= 1, got {self.still_frames!r}")
         if not -0.5 < self.focal_error < 0.5:
             raise ValueError(f"focal_error must be in (-0.5, 0.5), got {self.focal_error}")
 
@@ -194,6 +205,8 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
         K_believed=believed_K(suite, task, config),
         noise_std=controller.noise_std,
         seed=config.seed,
+        desired_image=config.desired_image,
+        still_frames=config.still_frames,
     )
     kw = {} if factory is None else {"camera_plant_factory": factory}
     if config.method == "planned":
@@ -285,6 +298,8 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
         task,
         noise_std=controller.noise_std,
         seed=config.seed,
+        desired_image=config.desired_image,
+        still_frames=config.still_frames,
         K_believed=believed_K(suite, task, config),
     )
     plan, dec = plan_scenario(

@@ -126,7 +126,8 @@ def filter_depth_ratios(zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, 
     ----------
     zeta_prev : (N,) filtered ratios of the previous frame (NaN: none yet, take the
         measurement). var_prev : their variance (relative, i.e. of ``log zeta``).
-    zeta_meas : (N,) ratios measured in this frame (homography initial -> current).
+    zeta_meas : (N,) ratios measured in this frame (homography initial -> current), or None
+        when the frame gives none (a noisy, inconsistent homography): prediction only.
     x_n : (N, 2) normalised features of this frame. V_prev : (6,) twist applied over the frame
         that just ended. theta_hat : estimate of ``1/d_i`` [1/m]. dt : frame period [s].
     sigma : image noise std in normalised units (0: no filtering, the measurement is returned).
@@ -137,8 +138,11 @@ def filter_depth_ratios(zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, 
     -------
     zeta : (N,) filtered ratios; var : their variance.
     """
-    zeta_meas = np.asarray(zeta_meas, dtype=float)
-    if sigma <= 0.0 or not np.all(np.isfinite(zeta_prev)):
+    have_prev = zeta_prev is not None and np.all(np.isfinite(zeta_prev))
+    if zeta_meas is None and not (sigma > 0.0 and have_prev):
+        raise ValueError("depth ratios: no measurement and no previous estimate")
+    if sigma <= 0.0 or not have_prev:
+        zeta_meas = np.asarray(zeta_meas, dtype=float)
         return zeta_meas, ratio_noise_var(x_n, sigma) if sigma > 0.0 else 0.0
     w, v = V_prev[:3], V_prev[3:]
     Z = zeta_prev / theta_hat
@@ -146,6 +150,9 @@ def filter_depth_ratios(zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, 
     log_pred = np.log(zeta_prev) + dt * dlog
     q = rate_noise * dt * (np.linalg.norm(v) * float(np.max(1.0 / Z)) + np.linalg.norm(w))
     var_pred = var_prev + q * q + 1e-12
+    if zeta_meas is None:
+        return np.exp(log_pred), var_pred
+    zeta_meas = np.asarray(zeta_meas, dtype=float)
     R = ratio_noise_var(x_n, sigma)
     gain = var_pred / (var_pred + R)
     log_z = log_pred + gain * (np.log(zeta_meas) - log_pred)

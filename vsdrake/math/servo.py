@@ -266,9 +266,14 @@ def servo_step(
     sigma = sigma_normalised(model, config)
     zeta, zeta_var = state.zeta, state.zeta_var
     if mode == "plane":
+        try:
+            zeta_meas = model.depth_ratios(p)
+        except ValueError:
+            if not (sigma > 0.0 and np.all(np.isfinite(state.zeta))):
+                raise
+            zeta_meas = None  # a noisy frame's homography is inconsistent: predict only
         zeta, zeta_var = dep.filter_depth_ratios(
-            state.zeta, state.zeta_var, model.depth_ratios(p), x_n, state.V_WC_C, theta_hat,
-            T, sigma,
+            state.zeta, state.zeta_var, zeta_meas, x_n, state.V_WC_C, theta_hat, T, sigma
         )
         theta_hat, innovation = dep.plane_correct(
             theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g, sigma

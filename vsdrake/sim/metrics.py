@@ -158,6 +158,7 @@ def compute_metrics(record: SimulationRecord) -> dict:
         "final_position_error_rel": pos_err / tol["distance_m"],
         "converged_tolerances": tol,
         "noise_std": float(info.get("noise_std", 0.0)),
+        "desired_image": info.get("desired_image"),
         "final_feature_error": final_feat,
         "started_outside_image": bool(np.any(outside[0])),
         "left_image": bool(np.any(outside[1:])),

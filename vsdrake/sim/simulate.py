@@ -13,8 +13,9 @@ The simulation stops at the plan's end plus a settling time, or earlier when
     assumed noise if larger): the error has stayed below the noise-consistent level
     ``image_tolerance + settle_sigma * sigma`` for ``settle_window_s`` (the controller
     averages the noise meanwhile), or its mean over the last ``settle_window_s`` is no
-    longer below ``plateau_ratio`` times its mean over the window before (it has stopped
-    decreasing, e.g. a calibration error or a local minimum).
+    longer below ``plateau_ratio`` times its mean over the window before while within
+    ``plateau_levels`` times that level (it has stopped decreasing near the goal image,
+    e.g. a calibration error or a local minimum).
 
 A controller exception (e.g. NaN measurements) ends the run with status ``error``; the logs
 up to that point are kept in the record either way.
@@ -63,7 +64,9 @@ class RunOptions:
         noise standard deviations (max over the points and coordinates) ...
     settle_window_s : ... for this long [s]; also the window of the plateau rule.
     plateau_ratio : under noise, stop when the window's mean error is no longer below this
-        fraction of the previous window's mean.
+        fraction of the previous window's mean ...
+    plateau_levels : ... and below this many times the noise-consistent level (a run still
+        far from its goal image goes on to the time limit).
     converged_position_m : ``converged`` needs the final camera position within
         ``max(converged_position_m, converged_relative * distance)`` of the goal, with
         ``distance`` from the desired camera to the target centroid [m] ...
@@ -83,6 +86,7 @@ class RunOptions:
     settle_sigma: float = 4.0
     settle_window_s: float = 4.0
     plateau_ratio: float = 0.9
+    plateau_levels: float = 10.0
     converged_position_m: float = 1e-3
     converged_relative: float = 5e-3
     converged_rotation_deg: float = 0.5
@@ -94,7 +98,8 @@ class RunOptions:
             )
         if not self.settle_time_s >= 0.0 or not self.image_tolerance > 0.0:
             raise ValueError("settle_time_s must be >= 0 and image_tolerance > 0")
-        for key in ("settle_sigma", "settle_window_s", "converged_rotation_deg"):
+        for key in ("settle_sigma", "settle_window_s", "converged_rotation_deg",
+                    "plateau_levels"):
             if not (np.isfinite(getattr(self, key)) and getattr(self, key) > 0.0):
                 raise ValueError(f"{key} must be > 0, got {getattr(self, key)}")
         if not 0.0 < self.plateau_ratio <= 1.0:
@@ -193,7 +198,7 @@ class _Monitor:
         if len(self.errors) >= 2 * w:
             last = float(np.mean(self.errors[-w:]))
             before = float(np.mean(self.errors[-2 * w : -w]))
-            if last >= o.plateau_ratio * before:
+            if last >= o.plateau_ratio * before and last < o.plateau_levels * level:
                 self.reason = (
                     f"image error no longer decreasing at t={t:.3f} s (mean {last:.3g} rad "
                     f"over the last {o.settle_window_s:g} s, {before:.3g} before)"
@@ -281,6 +286,8 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
         ),
         "converged_tolerances": options.converged_tolerances(),
         "noise_std": sc.noise_std,
+        "still_noise_std": getattr(sc, "still_noise_std", sc.noise_std),
+        "desired_image": getattr(sc, "desired_image", "measured"),
         "wall_time_s": wall,
         "control_steps": int(round(context.get_time() / cfg.period_s)) + 1,
     }

@@ -50,7 +50,12 @@ class Scenario:
     X_WO : (4, 4) target pose in the world.
     X_WC_initial, X_WC_desired : (4, 4) true initial and desired camera poses (plant, metrics).
     measurements : what the planner and controller see.
-    noise_std : image noise (image units) of every measurement; seed : its seed.
+    noise_std : image noise (image units) of every camera frame in the loop; seed : its seed.
+    still_noise_std : noise (image units) of the initial and auxiliary images (taken at rest:
+        ``noise_std / sqrt(still_frames)``, the mean of ``still_frames`` frames).
+    desired_image : ``"exact"`` (the desired image the true camera sees at the goal, without
+        noise: specified, or taught and averaged) or ``"measured"`` (one still image with
+        ``still_noise_std``).
     """
 
     name: str
@@ -62,6 +67,8 @@ class Scenario:
     measurements: Measurements
     noise_std: float = 0.0
     seed: int = 0
+    still_noise_std: float = 0.0
+    desired_image: str = "exact"
 
     @property
     def X_OC_desired(self) -> np.ndarray:
@@ -88,6 +95,8 @@ def scenario_from_task(
     K_believed: np.ndarray | None = None,
     noise_std: float = 0.0,
     seed: int = 0,
+    desired_image: str = "exact",
+    still_frames: int = 1,
 ) -> Scenario:
     """Synthesise the three images of ``task`` and package the scenario.
 
@@ -97,9 +106,18 @@ def scenario_from_task(
     X_WO : target pose in the world; defaults to the task's ``X_WO`` or the identity.
     K_believed : intrinsics the planner/controller use (calibration error); defaults to the
         true ones.
-    noise_std : std of the image noise (image units) added to the three planning images (and,
-        in the loop, to every frame); seed : its seed.
+    noise_std : std of the image noise (image units) of one camera frame (every frame in the
+        loop); seed : its seed.
+    desired_image : ``"exact"`` (default: the desired image is the true camera's noise-free
+        image at the goal) or ``"measured"`` (noisy like the initial image).
+    still_frames : the images taken at rest (initial, auxiliary, a measured desired image)
+        are the mean of this many frames: noise ``noise_std / sqrt(still_frames)``.
     """
+    if desired_image not in ("exact", "measured"):
+        raise ValueError(f"desired_image must be 'exact' or 'measured', got {desired_image!r}")
+    if not (isinstance(still_frames, int | np.integer) and still_frames >= 1):
+        raise ValueError(f"still_frames must be an integer >= 1, got {still_frames!r}")
+    still_std = float(noise_std) / float(np.sqrt(still_frames))
     camera = suite.camera_for(task)
     K_true = validate_intrinsics(camera.K)
     K_hat = K_true if K_believed is None else validate_intrinsics(K_believed, "K_believed")
@@ -115,7 +133,8 @@ def scenario_from_task(
         ("auxiliary", X_OC_aux),
     ):
         try:
-            views.append(_image(K_true, X_OC, suite.points_O, noise_std, rng))
+            std = 0.0 if label == "desired" and desired_image == "exact" else still_std
+            views.append(_image(K_true, X_OC, suite.points_O, std, rng))
         except ValueError as err:
             raise ValueError(f"task {task.name!r}: {label} view: {err}") from None
     meas = Measurements(K_hat, *views, np.asarray(camera.image_bounds, dtype=float),
@@ -130,4 +149,6 @@ def scenario_from_task(
         measurements=meas,
         noise_std=float(noise_std),
         seed=int(seed),
+        still_noise_std=still_std,
+        desired_image=desired_image,
     )
