@@ -11,11 +11,12 @@ One call of :func:`servo_step` is what the controller does at each camera frame 
 
 Under image noise (``config.noise_std > 0``, the noise the controller believes, in K's image
 units) the plane law filters its depth ratios and weights its adaptation by the excitation
-(:mod:`~vsdrake.math.depth`), and once the reference is at rest and the image error is within
-``settle_sigma`` noise standard deviations the feedback gain falls as ``k / (1 + n k T)``
-after ``n`` such frames (down to ``min_gain``): the camera then moves by the running mean of
-the measured error instead of following each frame's noise (back to ``k`` if the error grows
-beyond twice that level). With exact images (``noise_std == 0``) nothing of this is active.
+(:mod:`~vsdrake.math.depth`), and once the reference is at rest and the image error has been
+within ``settle_sigma`` noise standard deviations for ``settle_hold_s``, the feedback gain
+falls as ``k / (1 + n k T)`` after ``n`` more such frames (down to ``min_gain``): the camera
+then moves by the running mean of the measured error instead of following each frame's noise
+(back to ``k`` if the error grows beyond twice that level). With exact images
+(``noise_std == 0``) nothing of this is active.
 
 Used unchanged by the Drake controller system and by the plain numpy baseline loop.
 """
@@ -70,6 +71,8 @@ class ControllerConfig:
     noise_std : image noise std the controller assumes (K's image units; 0: exact images).
     settle_sigma : the error counts as at the noise level within this many noise std.
     min_gain : lower bound of the averaging gain at rest under noise [1/s].
+    settle_hold_s : the full gain is kept this long after the error first reaches the noise
+        level (the remaining transient dies out before the averaging starts) [s].
     """
 
     period_s: float = 0.04
@@ -87,6 +90,7 @@ class ControllerConfig:
     noise_std: float = 0.0
     settle_sigma: float = 4.0
     min_gain: float = 0.05
+    settle_hold_s: float = 1.0
 
     def __post_init__(self):
         for key in (
@@ -208,12 +212,14 @@ def sigma_normalised(model: ServoModel, config: ControllerConfig) -> float:
 
 
 def averaging_gain(config: ControllerConfig, rest_frames: float) -> float:
-    """Feedback gain after ``rest_frames`` frames at the noise level: ``k / (1 + n k T)``,
-    at least ``min_gain`` (``k`` itself for ``n = 0``)."""
+    """Feedback gain after ``rest_frames`` frames at the noise level: ``k`` for the first
+    ``settle_hold_s``, then ``k / (1 + n k T)`` after ``n`` more frames, at least
+    ``min_gain``."""
     k = config.gain
-    if rest_frames <= 0.0:
+    n = rest_frames - round(config.settle_hold_s / config.period_s)
+    if n <= 0.0:
         return k
-    return max(min(config.min_gain, k), k / (1.0 + rest_frames * k * config.period_s))
+    return max(min(config.min_gain, k), k / (1.0 + n * k * config.period_s))
 
 
 def _rest_frames(config, sigma, state, error_n, xd_dot) -> float:
@@ -291,12 +297,12 @@ def servo_step(
         Z = config.distance_guess_m * model.zeta_desired
         innovation = x_n - state.s_hat
 
-    J_pinv = damped_pinv(interaction_matrix(K, p, Z), config.rcond, config.damping)
     error = np.asarray(features_desired, dtype=float) - x
     xd_dot = np.asarray(features_desired_dot, dtype=float) if config.feedforward else 0.0 * x
     beta_cap = min(1.0, state.time_scale + T / config.beta_ramp_s)
     error_n = error.reshape(-1, 2) / np.array([K[0, 0], K[1, 1]])
     rest = _rest_frames(config, sigma, state, error_n, xd_dot)
+    J_pinv = damped_pinv(interaction_matrix(K, p, Z), config.rcond, config.damping)
     V, beta = bounded_twist(
         J_pinv,
         error,

@@ -47,7 +47,8 @@ class RunOptions:
 
     Attributes
     ----------
-    settle_time_s : simulated time allowed after the plan's end [s].
+    settle_time_s : simulated time allowed after the plan's end [s] (under noise plus
+        ``settle_window_s``).
     regulation_time_s : simulated time allowed to a loop without a plan (classical IBVS) [s].
     max_time_s : hard limit of the simulated time [s] (None: plan duration + settle time).
     image_tolerance : early stop when every point is within this normalised image distance
@@ -84,7 +85,7 @@ class RunOptions:
     fixed_step: bool = True
     accuracy: float = 1e-8
     settle_sigma: float = 4.0
-    settle_window_s: float = 4.0
+    settle_window_s: float = 8.0
     plateau_ratio: float = 0.9
     plateau_levels: float = 10.0
     converged_position_m: float = 1e-3
@@ -237,6 +238,8 @@ def simulate(loop, options: RunOptions | None = None) -> SimulationRecord:
         t_end = options.regulation_time_s
     else:
         t_end = duration + options.settle_time_s
+    if options.max_time_s is None and max(sc.noise_std, getattr(cfg, "noise_std", 0.0)) > 0.0:
+        t_end += options.settle_window_s  # under noise: time to average at the goal
     simulator = Simulator(loop.diagram)
     ResetIntegratorFromFlags(simulator, options.integrator, cfg.period_s)
     integrator = simulator.get_mutable_integrator()
