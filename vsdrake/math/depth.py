@@ -18,9 +18,10 @@ plane law is made noise-aware, with exact images it is unchanged:
   ``log zeta_j`` predicted with the depth kinematics, whose measurement variance grows as the
   current image shrinks (the initial -> current homography is worse conditioned for a small
   image: the ratios' relative error is about ``sigma`` over the image's RMS radius);
-* the adaptation gain of ``theta`` is weighted by the frame's excitation-to-noise ratio
-  (:func:`excitation_weight`), so image noise at rest or at low speed does not drive
-  ``theta`` (a dead zone relative to the noise instead of an absolute one).
+* ``theta`` is a recursive least-squares estimate from the frame-to-frame image motion
+  (:func:`plane_rls_update`), each frame weighted by its excitation against the noise, so
+  image noise at rest or at low speed does not drive ``theta`` while slow motions still add
+  up.
 
 Each observer is a pair of pure functions: ``*_correct`` (innovation of the new frame, using
 the twist applied over the frame that just ended) and ``*_predict`` (propagation over the next
@@ -40,7 +41,7 @@ __all__ = [
     "plane_correct",
     "plane_predict",
     "point_correct",
-    "excitation_weight",
+    "plane_rls_update",
     "filter_depth_ratios",
     "ratio_noise_var",
     "point_predict",
@@ -93,18 +94,47 @@ def rotational_flow(x_n: np.ndarray, V: np.ndarray) -> np.ndarray:
     )
 
 
-def excitation_weight(phi: np.ndarray, dt: float, sigma: float, snr_scale: float = 16.0) -> float:
-    """Weight in [0, 1] of one frame's adaptation of ``theta`` under image noise.
+def plane_rls_update(info, theta_hat, x_prev, zeta_prev, x_n, V_prev, dt, sigma,
+                     forget_s=30.0):
+    """One frame of the recursive least-squares estimate of ``theta = 1/d_i`` (plane law
+    under image noise).
 
-    ``snr = |phi dt|^2 / (snr_scale sigma^2)`` compares the image motion that ``theta``
-    explains over the frame (``phi = a / zeta`` (N, 2) [m/s], the flow per unit ``theta``, over
-    ``dt`` [s]) with the noise of a frame-to-frame difference (``sigma`` normalised units);
-    the weight is ``snr / (1 + snr)`` (1 for ``sigma == 0``: exact images, the law unchanged).
+    The previous frame's points ``P_j = (zeta_j / theta) [x_j; 1]`` moved under the twist
+    ``V_prev`` held over ``dt`` (the exact rigid motion :func:`~vsdrake.math.se3.exp_twist`)
+    predict this frame's image ``x^(theta)``; the measurement ``x_n`` gives the linearised
+    regression ``x_n - x^(theta^) = h (theta - theta^)``, ``h = dx^/dtheta``, whose noise is
+    the difference of two frames' noise (variance ``2 sigma^2``). Information accumulates
+    over the frames (faded with the time constant ``forget_s`` [s]): slow motions contribute
+    little per frame but add up, and a camera at rest adds nothing, so noise cannot drive
+    the estimate.
+
+    Parameters
+    ----------
+    info : accumulated information about ``theta`` [m^2] (a prior ``theta^`` with std
+        ``theta^`` is ``1 / theta^2``). theta_hat : current estimate [1/m].
+    x_prev, zeta_prev : (N, 2) normalised features and (N,) depth ratios of the previous
+        frame. x_n : (N, 2) normalised features of this frame.
+    V_prev : (6,) twist over the frame [rad/s, m/s]; dt : frame period [s].
+    sigma : image noise std (normalised units, > 0).
+
+    Returns
+    -------
+    info, theta_hat : the updated information and estimate [1/m].
     """
-    if sigma <= 0.0:
-        return 1.0
-    snr = float(np.sum(phi * phi)) * dt * dt / (snr_scale * sigma * sigma)
-    return snr / (1.0 + snr)
+    from .se3 import exp_twist
+
+    X = exp_twist(V_prev, dt)
+    R, p = X[:3, :3], X[:3, 3]
+    m = np.column_stack([x_prev, np.ones(len(x_prev))])
+    P = (zeta_prev / theta_hat)[:, None] * m
+    Q = (P - p) @ R  # rows: R^T (P_j - p)
+    dQ = -(P @ R) / theta_hat
+    pred = Q[:, :2] / Q[:, 2:]
+    h = (dQ[:, :2] - pred * dQ[:, 2:]) / Q[:, 2:]
+    y = x_n - pred
+    w = 1.0 / (2.0 * sigma * sigma)
+    info = max(0.0, 1.0 - dt / forget_s) * info + w * float(np.sum(h * h))
+    return info, theta_hat + w * float(np.sum(h * y)) / info
 
 
 def ratio_noise_var(x_n: np.ndarray, sigma: float, factor: float = 2.0) -> float:
@@ -159,8 +189,7 @@ def filter_depth_ratios(zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, 
     return np.exp(log_z), (1.0 - gain) * var_pred
 
 
-def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains,
-                  sigma: float = 0.0):
+def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains):
     """Correct ``theta^ = 1/d^_i`` with the innovation of the new frame (law L2).
 
     Parameters
@@ -170,8 +199,6 @@ def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains,
     x_n : (N, 2) measured normalised features.
     zeta : (N,) measured depth ratios ``Z_j/d_i`` (from the homography initial -> current).
     V_prev : (6,) twist applied over the frame that just ended; dt : frame period [s].
-    sigma : image noise std (normalised units); the gain is weighted by
-        :func:`excitation_weight` (0: exact images, no weighting).
 
     Returns
     -------
@@ -184,7 +211,6 @@ def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains,
     if np.sqrt(np.max(np.sum(a * a, axis=1))) > gains.a_min:
         phi = a / zeta[:, None]
         gamma = gains.gamma0 / (gains.eps + float(np.sum(phi * phi)))
-        gamma *= excitation_weight(phi, dt, sigma)
         theta_hat = theta_hat + dt * gamma * float(np.sum(phi * innovation))
     lo = float(np.max(zeta)) / gains.max_depth_m
     hi = float(np.min(zeta)) / gains.min_depth_m

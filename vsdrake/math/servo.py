@@ -178,6 +178,8 @@ class ServoState:
     zeta : (N,) filtered depth ratios (``plane`` mode under noise; NaN before the first frame).
     zeta_var : their variance (of ``log zeta``).
     rest_frames : frames since the error settled at the noise level (gain averaging).
+    x_prev : (N, 2) normalised features of the last frame (NaN before the first).
+    rls_info : information of the least-squares estimate of ``theta`` under noise [m^2].
     """
 
     V_WC_C: np.ndarray
@@ -189,6 +191,8 @@ class ServoState:
     zeta: np.ndarray | None = None
     zeta_var: float = 0.0
     rest_frames: float = 0.0
+    x_prev: np.ndarray | None = None
+    rls_info: float = 0.0
 
 
 def initial_state(model: ServoModel, config: ControllerConfig) -> ServoState:
@@ -203,6 +207,8 @@ def initial_state(model: ServoModel, config: ControllerConfig) -> ServoState:
         s_hat=model.m_initial[:, :2].copy(),
         depth_estimate=d_hat / c,
         zeta=np.full(model.num_points, np.nan),
+        x_prev=np.full((model.num_points, 2), np.nan),
+        rls_info=d_hat * d_hat,  # prior: theta = 1/d^ with a std of 1/d^
     )
 
 
@@ -271,6 +277,7 @@ def servo_step(
     theta_hat, rho_hat = state.theta_hat, state.rho_hat
     sigma = sigma_normalised(model, config)
     zeta, zeta_var = state.zeta, state.zeta_var
+    rls_info = state.rls_info
     if mode == "plane":
         try:
             zeta_meas = model.depth_ratios(p)
@@ -281,9 +288,18 @@ def servo_step(
         zeta, zeta_var = dep.filter_depth_ratios(
             state.zeta, state.zeta_var, zeta_meas, x_n, state.V_WC_C, theta_hat, T, sigma
         )
-        theta_hat, innovation = dep.plane_correct(
-            theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g, sigma
-        )
+        if sigma > 0.0:  # recursive least squares on the frame-to-frame motion
+            innovation = x_n - state.s_hat
+            if np.all(np.isfinite(state.x_prev)) and np.all(np.isfinite(state.zeta)):
+                rls_info, th = dep.plane_rls_update(
+                    rls_info, theta_hat, state.x_prev, state.zeta, x_n, state.V_WC_C, T, sigma
+                )
+                lo = float(np.max(zeta)) / g.max_depth_m
+                theta_hat = float(np.clip(th, lo, max(lo, float(np.min(zeta)) / g.min_depth_m)))
+        else:
+            theta_hat, innovation = dep.plane_correct(
+                theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g
+            )
         Z = zeta / theta_hat
     elif mode == "point":
         rho_hat, innovation = dep.point_correct(rho_hat, state.s_hat, x_n, state.V_WC_C, T, g)
@@ -331,4 +347,6 @@ def servo_step(
         zeta=zeta,
         zeta_var=zeta_var,
         rest_frames=rest,
+        x_prev=x_n,
+        rls_info=rls_info,
     )

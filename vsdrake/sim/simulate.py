@@ -36,7 +36,7 @@ from vsdrake.math.se3 import invert_pose
 from vsdrake.sim.metrics import reference_path_O
 from vsdrake.sim.record import SIGNALS, SimulationRecord
 
-__all__ = ["RunOptions", "simulate", "record_from_logs", "simulate_with_replay"]
+__all__ = ["RunOptions", "SettleRule", "simulate", "record_from_logs", "simulate_with_replay"]
 
 log = logging.getLogger(__name__)
 
@@ -136,9 +136,7 @@ class _Monitor:
         self.error_port = self.controller.GetOutputPort("feature_error")
         self.reason, self.status, self.quiet_since = "", "", None
         sigma = max(loop.scenario.noise_std, getattr(loop.config, "noise_std", 0.0))
-        self.sigma = sigma * self.scale  # normalised units
-        self.window = max(1, int(round(options.settle_window_s / self.period)))
-        self.errors: list[float] = []  # per frame after the plan ended (noise only)
+        self.rule = SettleRule(options, sigma * self.scale, self.period)  # normalised units
 
     def __call__(self, root_context) -> EventStatus:
         d = self.loop.diagram
@@ -179,33 +177,53 @@ class _Monitor:
         return EventStatus.Succeeded()
 
     def _settled(self, t: float, e: float) -> bool:
-        """The stop rule of the module docstring for one frame's error ``e`` (rad)."""
-        o = self.options
-        level = o.image_tolerance + o.settle_sigma * self.sigma
-        hold = o.hold_time_s if self.sigma == 0.0 else o.settle_window_s
+        reason = self.rule.update(t, e)
+        if reason:
+            self.reason = reason
+        return bool(reason)
+
+
+class SettleRule:
+    """The stop rule of the module docstring, fed one image error per camera frame.
+
+    Parameters
+    ----------
+    options : the :class:`RunOptions` (tolerance, hold time, settle window, plateau).
+    sigma : image noise std in normalised units (0: exact images).
+    period_s : camera frame period [s].
+    """
+
+    def __init__(self, options: RunOptions, sigma: float, period_s: float):
+        self.options, self.sigma = options, float(sigma)
+        self.window = max(1, int(round(options.settle_window_s / period_s)))
+        self.level = options.image_tolerance + options.settle_sigma * self.sigma
+        self.hold = options.hold_time_s if self.sigma == 0.0 else options.settle_window_s
+        self.quiet_since: float | None = None
+        self.errors: list[float] = []  # per frame (noise only)
+
+    def update(self, t: float, e: float) -> str:
+        """Feed the error ``e`` [rad] (max over the points) at time ``t`` [s] after the plan's
+        end; returns why the run is over, or ``""``."""
+        o, level = self.options, self.level
         if e < level:
             self.quiet_since = t if self.quiet_since is None else self.quiet_since
-            if t - self.quiet_since >= hold - 1e-9:
-                self.reason = (
-                    f"image error below {level:.3g} rad since t={self.quiet_since:.3f} s"
-                )
-                return True
+            if t - self.quiet_since >= self.hold - 1e-9:
+                return f"image error below {level:.3g} rad since t={self.quiet_since:.3f} s"
         else:
             self.quiet_since = None
         if self.sigma == 0.0:
-            return False
+            return ""
         self.errors.append(e)
         w = self.window
         if len(self.errors) >= 2 * w:
             last = float(np.mean(self.errors[-w:]))
             before = float(np.mean(self.errors[-2 * w : -w]))
             if last >= o.plateau_ratio * before and last < o.plateau_levels * level:
-                self.reason = (
+                return (
                     f"image error no longer decreasing at t={t:.3f} s (mean {last:.3g} rad "
                     f"over the last {o.settle_window_s:g} s, {before:.3g} before)"
                 )
-                return True
-        return False
+        return ""
 
 
 def record_from_logs(loop, context, info: dict) -> SimulationRecord:

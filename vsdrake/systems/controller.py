@@ -72,7 +72,8 @@ class AdaptiveIBVSController(LeafSystem):
     @staticmethod
     def _pack_observer(s: ServoState) -> np.ndarray:
         return np.concatenate(
-            [[s.theta_hat], s.rho_hat, s.s_hat.ravel(), s.zeta, [s.zeta_var, s.rest_frames]]
+            [[s.theta_hat], s.rho_hat, s.s_hat.ravel(), s.zeta, [s.zeta_var, s.rest_frames],
+             s.x_prev.ravel(), [s.rls_info]]
         )
 
     def _state(self, context) -> ServoState:
@@ -87,6 +88,8 @@ class AdaptiveIBVSController(LeafSystem):
             zeta=obs[1 + 3 * n : 1 + 4 * n].copy(),
             zeta_var=obs[1 + 4 * n],
             rest_frames=obs[2 + 4 * n],
+            x_prev=obs[3 + 4 * n : 3 + 6 * n].reshape(n, 2).copy(),
+            rls_info=obs[3 + 6 * n],
             depth_estimate=context.get_discrete_state(self._depth).value().copy(),
         )
 
