@@ -92,7 +92,7 @@ def plan_scenario(
     """Plan from what the scenario's camera sees (images, believed K): ``(plan, decomposition)``,
     timed for the controller's velocity bounds and distance guess."""
     meas = scenario.measurements
-    plan, dec = plan_from_images(
+    return plan_from_images(
         meas.K,
         meas.p_initial,
         meas.p_desired,
@@ -103,8 +103,6 @@ def plan_scenario(
         noise_std=scenario.still_noise_std,
         pixel_size=meas.pixel_size,
     )
-    # under noise the path's last image misses the desired image: end exactly there
-    return plan.ending_at(meas.p_desired), dec
 
 
 def _wire(builder, scenario, config, reference, model, plant_factory, extra):

@@ -12,7 +12,7 @@ with analytic rates ``dx_d/dt = ds/dt · dx_d/ds``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -127,23 +127,6 @@ class ImagePlan:
     reason: str
     warnings: tuple[str, ...] = ()
     candidates: tuple[CandidateReport, ...] = field(default=())
-    #: (N, 2) image offset blended in with the time law ``s`` (None: none), see :meth:`ending_at`
-    goal_offset: np.ndarray | None = None
-
-    def ending_at(self, p_goal: np.ndarray, rtol: float = 1e-12) -> ImagePlan:
-        """This plan with its reference images ending exactly at ``p_goal`` (N, 2).
-
-        Under image noise the path's last image (mapped from the noisy initial image through
-        the estimated motion) misses the desired image by about the noise; the difference is
-        blended in as ``x_d += s(tau) (p_goal - x_path(1))`` (and ``s_dot`` times it in the
-        rates), so the reference ends at the goal. A difference at round-off level (below
-        ``rtol`` of the image scale) leaves the plan unchanged.
-        """
-        offset = np.asarray(p_goal, dtype=float) - self.reference_at(1.0).x_d.reshape(-1, 2)
-        scale = max(1.0, float(np.max(np.abs(p_goal))))
-        if float(np.max(np.abs(offset))) <= rtol * scale:
-            return self
-        return replace(self, goal_offset=offset)
 
     def __post_init__(self):
         path = self.path
@@ -192,11 +175,9 @@ class ImagePlan:
         m = q[:, :2] / q[:, 2:]
         dm = (dq[:, :2] - m * dq[:, 2:]) / q[:, 2:]
         q_d = np.concatenate([[np.cos(0.5 * phi)], np.sin(0.5 * phi) * path.u])
-        x_d, xd_dot = (m @ f["K2t"] + f["k0"]).ravel(), (dm @ f["K2t"]).ravel() * sdot
-        if self.goal_offset is not None:
-            x_d = x_d + s * self.goal_offset.ravel()
-            xd_dot = xd_dot + sdot * self.goal_offset.ravel()
-        return Reference(x_d, xd_dot, R_d, p, q_d)
+        return Reference(
+            (m @ f["K2t"] + f["k0"]).ravel(), (dm @ f["K2t"]).ravel() * sdot, R_d, p, q_d
+        )
 
     def sample(self, t: np.ndarray | float) -> PlanSamples:
         """Evaluate the plan at times ``t`` [s] (clipped to ``[0, duration_s]``)."""
@@ -215,12 +196,8 @@ class ImagePlan:
         p, dp = evaluate_path(self.path, s)
         R_d = path_rotations(self.path, s)
         x, dx, zr = reference_features(self.K, self.m_initial, self.n_i, self.path.w, R_d, p, dp)
-        dx = dx * sdot[:, None, None]
-        if self.goal_offset is not None:
-            x = x + s[:, None, None] * self.goal_offset
-            dx = dx + sdot[:, None, None] * self.goal_offset
         t = tau * self.duration_s if t is None else t
-        return PlanSamples(t, s, x, dx, R_d, p, zr)
+        return PlanSamples(t, s, x, dx * sdot[:, None, None], R_d, p, zr)
 
 
 def reference_features(K, m_initial, n_i, w, R_d, p, dp):
