@@ -7,6 +7,13 @@ import logging
 import os
 import sys
 
+from vsdrake.app.cli_noise import (
+    add_image_model_arguments,
+    add_settle_arguments,
+    check_noise_px,
+    noise_from_args,
+    settle_options_from_args,
+)
 from vsdrake.app.runner import METHODS, PLANTS, RunConfig, plan_task
 from vsdrake.jsonio import write_json
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
@@ -56,17 +63,6 @@ def add_controller_arguments(p: argparse.ArgumentParser, calibration: bool = Tru
                         "K's image units (one number: the same for u and v)")
 
 
-def add_image_model_arguments(g) -> None:
-    """``--desired-image`` and ``--still-frames``: how the images taken at rest are made."""
-    g.add_argument("--desired-image", choices=("exact", "measured"), default="exact",
-                   help="exact (default): the true camera's noise-free image at the goal "
-                        "(specified, or taught and averaged); measured: one noisy still image")
-    g.add_argument("--still-frames", type=int, default=RunConfig().still_frames,
-                   help="the images taken at rest (initial, auxiliary, a measured desired "
-                        "image) are the mean of this many frames (default %(default)s: 1 s "
-                        "at 25 Hz; 1: single frames)")
-
-
 def config_from_args(args, method: str = "planned") -> RunConfig:
     """Build (and validate) a :class:`RunConfig` from parsed arguments."""
     if not args.rate > 0.0:
@@ -103,69 +99,6 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         plots=getattr(args, "plots", None),
         meshcat=getattr(args, "meshcat", None),
     )
-
-
-def noise_from_args(args) -> dict:
-    """``noise_std``, ``noise_px`` and ``principal_point_error`` of :class:`RunConfig` from
-    ``--noise``, ``--noise-px``, ``--principal-point-error`` (validated, option names)."""
-    if args.noise is not None and args.noise_px is not None:
-        raise ValueError("--noise (K's units) and --noise-px (pixels): give one of them")
-    for name, value in (("--noise", args.noise), ("--noise-px", args.noise_px)):
-        if value is not None and not value >= 0.0:
-            raise ValueError(f"{name} must be >= 0, got {value}")
-    pp = args.principal_point_error or [0.0, 0.0]
-    if len(pp) == 1:
-        pp = [pp[0], pp[0]]
-    if len(pp) != 2:
-        raise ValueError(f"--principal-point-error takes one or two numbers, got {len(pp)}")
-    return {"noise_std": args.noise, "noise_px": args.noise_px,
-            "principal_point_error": tuple(pp)}
-
-
-def check_noise_px(suite, config: RunConfig) -> None:
-    """``--noise-px`` needs every task's camera to have a ``pixel_size`` (else exit 2)."""
-    if config.noise_px is None:
-        return
-    missing = [t.name for t in suite.tasks if suite.camera_for(t).pixel_size is None]
-    if missing:
-        raise ValueError(
-            f"--noise-px needs the camera's pixel_size (the size of one pixel in K's image "
-            f"units, e.g. 1e-5 for a 10 um pixel with K in metres) in the task file; task "
-            f"{missing[0]!r}" + (f" and {len(missing) - 1} more" if len(missing) > 1 else "")
-            + " has none. Add camera.pixel_size or give --noise in K's units"
-        )
-
-
-def add_settle_arguments(r: argparse.ArgumentParser) -> None:
-    """Stop rule under noise and the tolerances of status ``converged`` (``run``, ``sweep``)."""
-    d = RunOptions()
-    g = r.add_argument_group("termination and status")
-    g.add_argument("--settle-window", type=float, default=d.settle_window_s,
-                   help="under noise, stop once the image error has been at the noise level "
-                        "(or no longer decreasing) for this long [s] (default %(default)s)")
-    g.add_argument("--settle-sigma", type=float, default=d.settle_sigma,
-                   help="the noise level: this many noise std (default %(default)s)")
-    g.add_argument("--converged-position-m", type=float, default=d.converged_position_m,
-                   help="converged: position within the larger of this [m] (default "
-                        "%(default)s) ...")
-    g.add_argument("--converged-relative", type=float, default=d.converged_relative,
-                   help="... and this fraction of the goal's distance to the target "
-                        "(default %(default)s) ...")
-    g.add_argument("--converged-rotation-deg", type=float, default=d.converged_rotation_deg,
-                   help="... and rotation within this [deg] (default %(default)s)")
-
-
-def settle_options_from_args(args) -> dict:
-    """The :class:`RunOptions` fields of :func:`add_settle_arguments` (if present)."""
-    keys = {"settle_window": "settle_window_s", "settle_sigma": "settle_sigma",
-            "converged_position_m": "converged_position_m",
-            "converged_relative": "converged_relative",
-            "converged_rotation_deg": "converged_rotation_deg"}
-    opts = {}
-    for arg, field_name in keys.items():
-        if hasattr(args, arg):
-            opts[field_name] = getattr(args, arg)
-    return opts
 
 
 def cmd_plan(args) -> int:
@@ -418,7 +351,7 @@ def add_sweep_parser(sub) -> None:
     """``vsdrake sweep`` (see :mod:`vsdrake.app.sweep`)."""
     from vsdrake.app.sweep import add_parser
 
-    add_parser(sub)
+    add_parser(sub, sys.modules[__name__])
 
 
 #: Adds one subcommand each; extend with another ``add_*_parser(sub)``.

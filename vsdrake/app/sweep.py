@@ -237,11 +237,11 @@ def _within(texts) -> list[tuple[float, float]]:
     return pairs
 
 
-def cmd_sweep(args) -> int:
-    """``vsdrake sweep``: run the grid, print the table."""
+def cmd_sweep(args, cli) -> int:
+    """``vsdrake sweep``: run the grid, print the table (``cli``: the ``vsdrake.app.cli``
+    module, for its shared option handling; passed in so that imports go one way)."""
     import sys
 
-    from vsdrake.app.cli import check_noise_px, config_from_args
     from vsdrake.app.runner import METHODS
     from vsdrake.tasks import load_tasks
 
@@ -264,9 +264,9 @@ def cmd_sweep(args) -> int:
     suite = load_tasks(args.tasks)
     ns = argparse.Namespace(**vars(args))
     ns.noise, ns.noise_px, ns.focal_error, ns.principal_point_error = None, None, 0.0, None
-    base = config_from_args(ns, methods[0])
+    base = cli.config_from_args(ns, methods[0])
     if in_px:
-        check_noise_px(suite, replace(base, noise_px=1.0))
+        cli.check_noise_px(suite, replace(base, noise_px=1.0))
     workers = args.workers
     if workers is None:
         workers = max(1, min(os.cpu_count() or 1, len(suite.tasks)))
@@ -291,9 +291,9 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def add_parser(sub) -> None:
-    """Register ``vsdrake sweep`` on the ``vsdrake`` subparsers ``sub``."""
-    from vsdrake.app.cli import add_controller_arguments, add_settle_arguments
+def add_parser(sub, cli) -> None:
+    """Register ``vsdrake sweep`` on the ``vsdrake`` subparsers ``sub`` (``cli``: the
+    ``vsdrake.app.cli`` module, whose shared options it adds)."""
     from vsdrake.sim.simulate import RunOptions
 
     d = RunOptions()
@@ -332,7 +332,7 @@ def add_parser(sub) -> None:
     p.add_argument("--image-tolerance", type=float, default=d.image_tolerance,
                    help="noise-free stop tolerance (rad)")
     p.add_argument("--on-leave-image", choices=("stop", "continue"), default="stop")
-    add_controller_arguments(p, calibration=False)
-    add_settle_arguments(p)
-    p.set_defaults(func=cmd_sweep)
+    cli.add_controller_arguments(p, calibration=False)
+    cli.add_settle_arguments(p)
+    p.set_defaults(func=lambda args: cmd_sweep(args, cli))
 
