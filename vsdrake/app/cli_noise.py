@@ -82,5 +82,10 @@ def settle_options_from_args(args) -> dict:
     opts = {}
     for arg, field_name in keys.items():
         if hasattr(args, arg):
-            opts[field_name] = getattr(args, arg)
+            value = getattr(args, arg)
+            strict = arg in ("settle_window", "settle_sigma", "converged_rotation_deg")
+            if not (value > 0.0 if strict else value >= 0.0):
+                option = "--" + arg.replace("_", "-")
+                raise ValueError(f"{option} must be {'> 0' if strict else '>= 0'}, got {value}")
+            opts[field_name] = value
     return opts
