@@ -164,7 +164,10 @@ def build_planned_ibvs(
     plan, dec = plan_scenario(scenario, config, duration_s=duration_s, policy=policy)
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
-    planner = builder.AddNamedSystem("planner", ImageTrajectoryPlanner(plan, config.period_s))
+    planner = builder.AddNamedSystem(
+        "planner",
+        ImageTrajectoryPlanner(plan, config.period_s, twist_output=config.noise_std > 0.0),
+    )
     reference = {
         port: planner.GetOutputPort(port)
         for port in ("features_desired", "features_desired_dot", "plan_phase")
@@ -181,6 +184,9 @@ def build_planned_ibvs(
     builder.Connect(
         systems["controller"].GetOutputPort("time_scale"), planner.GetInputPort("time_scale")
     )
+    if config.noise_std > 0.0:  # Cartesian feedforward under noise (see servo_step)
+        builder.Connect(planner.GetOutputPort("V_desired_scaled"),
+                        systems["controller"].GetInputPort("V_desired_scaled"))
     diagram = builder.Build()
     diagram.set_name("planned_ibvs")
     return ServoLoop(diagram, "planned", scenario, config, plan, dec, systems, loggers)

@@ -223,3 +223,12 @@ def test_sweep_cli_on_a_small_suite(tmp_path, capsys):
 def test_with_overrides_reaches_the_new_options():
     c = with_overrides(RunConfig(), settle_window_s=2.0, converged_relative=0.01, noise_std=0.0)
     assert c.options.settle_window_s == 2.0 and c.options.converged_relative == 0.01
+
+
+def test_far_task_does_not_fall_into_the_mirror_pose_under_noise():
+    """A 2.65 m -> 1.49 m task with an 84 deg rotation of the issue's suite: with image-space
+    feedforward it ended in the mirror pose of the planar target (113 deg off) at 0.5 px;
+    the plan's Cartesian twist as feedforward keeps it on the planned path."""
+    suite = random_suite(16, 0, camera=replace(PAPER_CAMERA, pixel_size=PX))
+    r = run_task(suite, "random_s0_0015", RunConfig(noise_px=0.5))
+    assert r["final_position_error_rel"] < 0.005 and r["final_rotation_error_deg"] < 0.5

@@ -247,6 +247,7 @@ def servo_step(
     features_desired: np.ndarray,
     features_desired_dot: np.ndarray,
     depth_true: np.ndarray | None = None,
+    V_desired_scaled: np.ndarray | None = None,
 ) -> ServoState:
     """One frame of the adaptive IBVS controller (see the module docstring).
 
@@ -255,6 +256,10 @@ def servo_step(
     model, config, state : the controller.
     features, features_desired, features_desired_dot : (2N,) stacked ``[u1, v1, ...]``.
     depth_true : (N,) true depths, needed only by the ``true`` (oracle) mode.
+    V_desired_scaled : (6,) the plan's reference twist ``[omega; v / d_i]`` (optional). Under
+        noise in the ``plane`` mode the feedforward is this twist (translation times the
+        estimated ``d_i``) instead of ``J^+ x_d_dot``: image-space feedforward follows the
+        noisy image along the planar pose ambiguity of small, far targets.
 
     Returns
     -------
@@ -318,11 +323,17 @@ def servo_step(
     beta_cap = min(1.0, state.time_scale + T / config.beta_ramp_s)
     error_n = error.reshape(-1, 2) / np.array([K[0, 0], K[1, 1]])
     rest = _rest_frames(config, sigma, state, error_n, xd_dot)
-    J_pinv = damped_pinv(interaction_matrix(K, p, Z), config.rcond, config.damping)
+    J = interaction_matrix(K, p, Z)
+    J_pinv = damped_pinv(J, config.rcond, config.damping)
+    ff = xd_dot
+    if (sigma > 0.0 and mode == "plane" and V_desired_scaled is not None
+            and config.feedforward and np.any(xd_dot != 0.0)):
+        V_ref = np.asarray(V_desired_scaled, dtype=float)
+        ff = J @ np.concatenate([V_ref[:3], V_ref[3:] / theta_hat])  # J^+ (J V) = V
     V, beta = bounded_twist(
         J_pinv,
         error,
-        xd_dot,
+        ff,
         averaging_gain(config, rest),
         config.max_angular_speed_radps,
         config.max_linear_speed_mps,

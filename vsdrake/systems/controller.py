@@ -59,6 +59,7 @@ class AdaptiveIBVSController(LeafSystem):
         self._desired = self.DeclareVectorInputPort("features_desired", 2 * n)
         self._desired_dot = self.DeclareVectorInputPort("features_desired_dot", 2 * n)
         self._true_depth = self.DeclareVectorInputPort("depth", n)
+        self._V_ff = self.DeclareVectorInputPort("V_desired_scaled", 6)
         self.DeclareStateOutputPort("V_WC_C", self._V)
         self.DeclareStateOutputPort("time_scale", self._beta)
         self.DeclareStateOutputPort("depth_estimate", self._depth)
@@ -105,6 +106,7 @@ class AdaptiveIBVSController(LeafSystem):
             x_d,
             self._desired_dot.Eval(context),
             self._true_depth.Eval(context) if oracle else None,
+            self._V_ff.Eval(context) if self._V_ff.HasValue(context) else None,
         )
         discrete_state.get_mutable_vector(self._V).SetFromVector(new.V_WC_C)
         discrete_state.get_mutable_vector(self._beta).SetAtIndex(0, new.time_scale)
