@@ -105,7 +105,7 @@ def plan_scenario(
         limits=plan_limits_for(config, duration_s),
         optimizer=optimizer,
         safety_margin=safety_margin,
-        noise_std=scenario.noise_std,
+        noise_std=scenario.still_noise_std,
         pixel_size=meas.pixel_size,
     )
 
@@ -172,7 +172,10 @@ def build_planned_ibvs(
     )
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
-    planner = builder.AddNamedSystem("planner", ImageTrajectoryPlanner(plan, config.period_s))
+    planner = builder.AddNamedSystem(
+        "planner",
+        ImageTrajectoryPlanner(plan, config.period_s, twist_output=config.noise_std > 0.0),
+    )
     reference = {
         port: planner.GetOutputPort(port)
         for port in ("features_desired", "features_desired_dot", "plan_phase")
@@ -189,6 +192,9 @@ def build_planned_ibvs(
     builder.Connect(
         systems["controller"].GetOutputPort("time_scale"), planner.GetInputPort("time_scale")
     )
+    if config.noise_std > 0.0:  # Cartesian feedforward under noise (see servo_step)
+        builder.Connect(planner.GetOutputPort("V_desired_scaled"),
+                        systems["controller"].GetInputPort("V_desired_scaled"))
     diagram = builder.Build()
     diagram.set_name("planned_ibvs")
     return ServoLoop(diagram, "planned", scenario, config, plan, dec, systems, loggers)
@@ -209,7 +215,7 @@ def build_classical_ibvs(
     meas = scenario.measurements
     # the homography only (no plan: classical IBVS must not depend on a feasible plan)
     dec = decompose_with_auxiliary(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
-                                   noise_std=scenario.noise_std, pixel_size=meas.pixel_size)
+                                   noise_std=scenario.still_noise_std, pixel_size=meas.pixel_size)
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     n2 = meas.p_desired.size

@@ -15,6 +15,13 @@ import signal
 import sys
 import threading
 
+from vsdrake.app.cli_noise import (
+    add_image_model_arguments,
+    add_settle_arguments,
+    check_noise_px,
+    noise_from_args,
+    settle_options_from_args,
+)
 from vsdrake.app.cli_tools import add_bench_parser, add_report_parser
 from vsdrake.app.options import (
     EXIT_BAD_INPUT,
@@ -36,8 +43,9 @@ from vsdrake.tasks import TaskFileError, load_tasks
 log = logging.getLogger("vsdrake")
 
 
-def add_controller_arguments(p: argparse.ArgumentParser) -> None:
-    """Options shared by ``plan``, ``run`` and ``bench``."""
+def add_controller_arguments(p: argparse.ArgumentParser, calibration: bool = True) -> None:
+    """Options shared by ``plan``, ``run`` and ``sweep`` (``sweep`` takes grids of the noise
+    and calibration errors instead: ``calibration=False``)."""
     d = ControllerConfig()
     g = p.add_argument_group("controller and plan")
     g.add_argument("--rate", type=float, default=1.0 / d.period_s, help="camera/control rate [Hz]")
@@ -60,10 +68,24 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--safety-margin", type=float, default=DEFAULT_SAFETY_MARGIN,
                    help="image margin, as a fraction of the image half-size, below which the "
                         "planner optimises a path (default %(default)s)")
-    g.add_argument("--noise", type=float, default=0.0, help="image noise std (image units)")
+    if not calibration:
+        g.add_argument("--seed", type=int, default=0, help="noise seed")
+        add_image_model_arguments(g)
+        return
+    g.add_argument("--noise", type=float, default=None,
+                   help="image noise std in K's image units (default: the camera's noise_px "
+                        "times its pixel_size, 0 when the task file gives none)")
+    g.add_argument("--noise-px", type=float, default=None,
+                   help="image noise std in pixels (needs the camera's pixel_size in the task "
+                        "file)")
     g.add_argument("--seed", type=int, default=0, help="noise seed")
+    add_image_model_arguments(g)
     g.add_argument("--focal-error", type=float, default=0.0,
                    help="relative error of the focal length the controller believes")
+    g.add_argument("--principal-point-error", type=float, nargs="+", default=None,
+                   metavar=("DU", "DV"),
+                   help="offset of the principal point the planner and controller believe, in "
+                        "K's image units (one number: the same for u and v)")
 
 
 def config_from_args(args, method: str = "planned") -> RunConfig:
@@ -82,14 +104,17 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         opts = RunOptions(settle_time_s=args.settle_time,
                           on_leave_image=args.on_leave_image,
                           max_time_s=args.max_time,
-                          image_tolerance=args.image_tolerance)
+                          image_tolerance=args.image_tolerance,
+                          **settle_options_from_args(args))
     return RunConfig(
         method=method,
         controller=ctrl,
         options=opts,
         plant=getattr(args, "plant", "free"),
-        noise_std=args.noise,
+        **noise_from_args(args),
         seed=args.seed,
+        desired_image=args.desired_image,
+        still_frames=args.still_frames,
         focal_error=args.focal_error,
         duration_s=args.duration,
         policy=args.policy,
@@ -115,6 +140,7 @@ def cmd_plan(args) -> int:
     suite = load_tasks(args.tasks)
     _refuse_views_outside_image(args, suite)
     config = config_from_args(args)
+    check_noise_px(suite, config)
     if args.figures:  # the figures are named after the tasks
         for name in suite.names:
             task_output_path(args.figures, f"{name}_plan.png")
@@ -166,6 +192,7 @@ def cmd_run(args) -> int:
     suite = load_tasks(args.tasks)
     _refuse_views_outside_image(args, suite)
     config = config_from_args(args, args.method)
+    check_noise_px(suite, config)
     progress = Progress(quiet=args.quiet)
     workers = args.workers
     if workers is None:  # local processes by default: one per core, at most one per task
@@ -198,22 +225,24 @@ def cmd_tasks(args) -> int:
 
     check_output_file(args.out, "--out")
     if args.kind == "random":
-        suite = random_suite(args.n, args.seed, distance_m=(args.distance_min, args.distance_max),
+        from dataclasses import replace as _replace
+
+        from vsdrake.tasks.suites import DEFAULT_CAMERA, PAPER_CAMERA
+
+        camera = PAPER_CAMERA if args.camera == "paper" else DEFAULT_CAMERA
+        if args.pixel_size is not None or args.camera_noise_px:
+            camera = _replace(camera, pixel_size=args.pixel_size,
+                              noise_px=args.camera_noise_px)  # validated by CameraModel
+        suite = random_suite(args.n, args.seed, camera=camera,
+                             distance_m=(args.distance_min, args.distance_max),
                              cone_deg=args.cone_deg, roll_deg=args.roll_deg,
                              tilt_deg=args.tilt_deg, margin_fraction=args.margin,
-                             max_tries=args.max_tries, tilt_min_deg=args.tilt_min_deg,
-                             camera=_random_camera(args.camera))
+                             max_tries=args.max_tries, tilt_min_deg=args.tilt_min_deg)
     else:
         suite = builtin_suite(args.name)
     path = save_tasks(suite, args.out)
     print(f"wrote {len(suite)} task(s) to {path}")
     return 0
-
-
-def _random_camera(name: str):
-    from vsdrake.tasks.suites import DEFAULT_CAMERA, PAPER_CAMERA
-
-    return {"default": DEFAULT_CAMERA, "paper": PAPER_CAMERA}[name]
 
 
 def add_plan_parser(sub) -> None:
@@ -270,6 +299,7 @@ def add_run_parser(sub) -> None:
     r.add_argument("-q", "--quiet", action="store_true",
                    help="nothing per task: no progress, only the summary at the end")
     add_controller_arguments(r)
+    add_settle_arguments(r)
     r.set_defaults(func=cmd_run)
 
 
@@ -301,12 +331,19 @@ def add_tasks_parser(sub) -> None:
     rnd.add_argument("--tilt-min-deg", type=float, default=0.0,
                      help="smallest tilt of the target centroid off the optical axis [deg] "
                           "(e.g. 10 with --tilt-deg 22: target near the border of the view)")
-    rnd.add_argument("--camera", choices=("default", "paper"), default="default",
-                     help="default: 1280x960 px, f = 800 px; paper: f = 10 mm, 10 mm sensor")
     rnd.add_argument("--margin", type=float, default=0.02,
                      help="reject views with a point within this fraction of the image size "
                           "of the border")
     rnd.add_argument("--max-tries", type=int, default=1000, help="draws per view before failing")
+    rnd.add_argument("--camera", choices=("default", "pixel", "paper"), default="default",
+                     help="default/pixel: 1280 x 960 px, f = 800 px; paper: the paper's camera "
+                          "(f = 10 mm, 10 mm sensor, K in metres)")
+    rnd.add_argument("--pixel-size", type=float, default=None,
+                     help="camera.pixel_size: one pixel in K's image units (1e-5 for a 10 um "
+                          "pixel with --camera paper; 1 with K in pixels)")
+    rnd.add_argument("--camera-noise-px", type=float, default=0.0,
+                     help="camera.noise_px: the camera's image noise std [px] (needs "
+                          "--pixel-size)")
     rnd.set_defaults(func=cmd_tasks)
     blt = kinds.add_parser("builtin", help="a shipped suite: " + ", ".join(BUILTIN_SUITES))
     blt.add_argument("name", choices=BUILTIN_SUITES)
@@ -314,9 +351,16 @@ def add_tasks_parser(sub) -> None:
     blt.set_defaults(func=cmd_tasks)
 
 
+def add_sweep_parser(sub) -> None:
+    """``vsdrake sweep`` (see :mod:`vsdrake.app.sweep`)."""
+    from vsdrake.app.sweep import add_parser
+
+    add_parser(sub, sys.modules[__name__])
+
+
 #: Adds one subcommand each; extend with another ``add_*_parser(sub)``.
 SUBCOMMANDS = [add_plan_parser, add_run_parser, add_tasks_parser, add_report_parser,
-               add_bench_parser]  # report and bench: vsdrake.app.cli_tools
+               add_bench_parser, add_sweep_parser]  # report and bench: vsdrake.app.cli_tools
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,6 +11,18 @@ All laws work in normalised image coordinates ``x_n = K^{-1} p~`` with the body 
 ``point`` (law L1)
     A per-point inverse-depth observer (De Luca-Oriolo-Robuffo Giordano type).
 
+Under image noise (a known noise level ``sigma`` in normalised units, 0 = exact images) the
+plane law is made noise-aware, with exact images it is unchanged:
+
+* the measured ratios are filtered (:func:`filter_depth_ratios`): a scalar Kalman filter on
+  ``log zeta_j`` predicted with the depth kinematics, whose measurement variance grows as the
+  current image shrinks (the initial -> current homography is worse conditioned for a small
+  image: the ratios' relative error is about ``sigma`` over the image's RMS radius);
+* ``theta`` is a recursive least-squares estimate from the frame-to-frame image motion
+  (:func:`plane_rls_update`), each frame weighted by its excitation against the noise, so
+  image noise at rest or at low speed does not drive ``theta`` while slow motions still add
+  up.
+
 Each observer is a pair of pure functions: ``*_correct`` (innovation of the new frame, using
 the twist applied over the frame that just ended) and ``*_predict`` (propagation over the next
 frame with the new command).
@@ -29,6 +41,9 @@ __all__ = [
     "plane_correct",
     "plane_predict",
     "point_correct",
+    "plane_rls_update",
+    "filter_depth_ratios",
+    "ratio_noise_var",
     "point_predict",
 ]
 
@@ -77,6 +92,101 @@ def rotational_flow(x_n: np.ndarray, V: np.ndarray) -> np.ndarray:
         [x * y * wx - (1.0 + x * x) * wy + y * wz, (1.0 + y * y) * wx - x * y * wy - x * wz],
         axis=1,
     )
+
+
+def plane_rls_update(info, theta_hat, x_prev, zeta_prev, x_n, V_prev, dt, sigma,
+                     forget_s=30.0):
+    """One frame of the recursive least-squares estimate of ``theta = 1/d_i`` (plane law
+    under image noise).
+
+    The previous frame's points ``P_j = (zeta_j / theta) [x_j; 1]`` moved under the twist
+    ``V_prev`` held over ``dt`` (the exact rigid motion :func:`~vsdrake.math.se3.exp_twist`)
+    predict this frame's image ``x^(theta)``; the measurement ``x_n`` gives the linearised
+    regression ``x_n - x^(theta^) = h (theta - theta^)``, ``h = dx^/dtheta``, whose noise is
+    the difference of two frames' noise (variance ``2 sigma^2``). Information accumulates
+    over the frames (faded with the time constant ``forget_s`` [s]): slow motions contribute
+    little per frame but add up, and a camera at rest adds nothing, so noise cannot drive
+    the estimate.
+
+    Parameters
+    ----------
+    info : accumulated information about ``theta`` [m^2] (a prior ``theta^`` with std
+        ``theta^`` is ``1 / theta^2``). theta_hat : current estimate [1/m].
+    x_prev, zeta_prev : (N, 2) normalised features and (N,) depth ratios of the previous
+        frame. x_n : (N, 2) normalised features of this frame.
+    V_prev : (6,) twist over the frame [rad/s, m/s]; dt : frame period [s].
+    sigma : image noise std (normalised units, > 0).
+
+    Returns
+    -------
+    info, theta_hat : the updated information and estimate [1/m].
+    """
+    from .se3 import exp_twist
+
+    X = exp_twist(V_prev, dt)
+    R, p = X[:3, :3], X[:3, 3]
+    m = np.column_stack([x_prev, np.ones(len(x_prev))])
+    P = (zeta_prev / theta_hat)[:, None] * m
+    Q = (P - p) @ R  # rows: R^T (P_j - p)
+    dQ = -(P @ R) / theta_hat
+    pred = Q[:, :2] / Q[:, 2:]
+    h = (dQ[:, :2] - pred * dQ[:, 2:]) / Q[:, 2:]
+    y = x_n - pred
+    w = 1.0 / (2.0 * sigma * sigma)
+    info = max(0.0, 1.0 - dt / forget_s) * info + w * float(np.sum(h * h))
+    return info, theta_hat + w * float(np.sum(h * y)) / info
+
+
+def ratio_noise_var(x_n: np.ndarray, sigma: float, factor: float = 2.0) -> float:
+    """Variance of the relative error of the measured depth ratios from one frame.
+
+    The initial -> current homography's conditioning falls with the size of the current
+    image: the relative error of ``zeta_j`` is about ``factor * sigma / r`` with ``r`` the RMS
+    radius of the current normalised points ``x_n`` (N, 2) about their centroid.
+    """
+    r = float(np.sqrt(np.mean(np.sum((x_n - x_n.mean(axis=0)) ** 2, axis=1))))
+    return (factor * sigma / max(r, 1e-9)) ** 2
+
+
+def filter_depth_ratios(zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, dt, sigma,
+                        rate_noise: float = 0.05):
+    """One step of the Kalman filter of the depth ratios in ``log zeta`` (plane law, noise).
+
+    Parameters
+    ----------
+    zeta_prev : (N,) filtered ratios of the previous frame (NaN: none yet, take the
+        measurement). var_prev : their variance (relative, i.e. of ``log zeta``).
+    zeta_meas : (N,) ratios measured in this frame (homography initial -> current), or None
+        when the frame gives none (a noisy, inconsistent homography): prediction only.
+    x_n : (N, 2) normalised features of this frame. V_prev : (6,) twist applied over the frame
+        that just ended. theta_hat : estimate of ``1/d_i`` [1/m]. dt : frame period [s].
+    sigma : image noise std in normalised units (0: no filtering, the measurement is returned).
+    rate_noise : process noise of ``log zeta``: ``rate_noise * dt * (|v| theta / zeta + |omega|)``
+        per frame (the prediction uses the uncertain ``theta``).
+
+    Returns
+    -------
+    zeta : (N,) filtered ratios; var : their variance.
+    """
+    have_prev = zeta_prev is not None and np.all(np.isfinite(zeta_prev))
+    if zeta_meas is None and not (sigma > 0.0 and have_prev):
+        raise ValueError("depth ratios: no measurement and no previous estimate")
+    if sigma <= 0.0 or not have_prev:
+        zeta_meas = np.asarray(zeta_meas, dtype=float)
+        return zeta_meas, ratio_noise_var(x_n, sigma) if sigma > 0.0 else 0.0
+    w, v = V_prev[:3], V_prev[3:]
+    Z = zeta_prev / theta_hat
+    dlog = -v[2] / Z - (x_n[:, 1] * w[0] - x_n[:, 0] * w[1])  # d log Z / dt
+    log_pred = np.log(zeta_prev) + dt * dlog
+    q = rate_noise * dt * (np.linalg.norm(v) * float(np.max(1.0 / Z)) + np.linalg.norm(w))
+    var_pred = var_prev + q * q + 1e-12
+    if zeta_meas is None:
+        return np.exp(log_pred), var_pred
+    zeta_meas = np.asarray(zeta_meas, dtype=float)
+    R = ratio_noise_var(x_n, sigma)
+    gain = var_pred / (var_pred + R)
+    log_z = log_pred + gain * (np.log(zeta_meas) - log_pred)
+    return np.exp(log_z), (1.0 - gain) * var_pred
 
 
 def plane_correct(theta_hat, s_hat, x_n, zeta, V_prev, dt, gains: ObserverGains):

@@ -9,6 +9,15 @@ One call of :func:`servo_step` is what the controller does at each camera frame 
    ``beta`` slows the reference when the bounds would be exceeded;
 4. the observer's prediction for the next frame under the new twist.
 
+Under image noise (``config.noise_std > 0``, the noise the controller believes, in K's image
+units) the plane law filters its depth ratios and weights its adaptation by the excitation
+(:mod:`~vsdrake.math.depth`), and once the reference is at rest and the image error has been
+within ``settle_sigma`` noise standard deviations for ``settle_hold_s``, the feedback gain
+falls as ``k / (1 + n k T)`` after ``n`` more such frames (down to ``min_gain``): the camera
+then moves by the running mean of the measured error instead of following each frame's noise
+(back to ``k`` if the error grows beyond twice that level). With exact images
+(``noise_std == 0``) nothing of this is active.
+
 Used unchanged by the Drake controller system and by the plain numpy baseline loop.
 """
 
@@ -36,6 +45,8 @@ __all__ = [
     "ServoState",
     "initial_state",
     "servo_step",
+    "averaging_gain",
+    "sigma_normalised",
 ]
 
 DEPTH_MODES = ("plane", "point", "true", "constant")
@@ -60,6 +71,11 @@ class ControllerConfig:
     beta_ramp_s : a slowed reference regains full speed over at least this time [s].
     slow_reference : slow the reference when the bounds would be exceeded (default); if
         False the twist is only scaled into the bounds (comparison mode).
+    noise_std : image noise std the controller assumes (K's image units; 0: exact images).
+    settle_sigma : the error counts as at the noise level within this many noise std.
+    min_gain : lower bound of the averaging gain at rest under noise [1/s].
+    settle_hold_s : the full gain is kept this long after the error first reaches the noise
+        level (the remaining transient dies out before the averaging starts) [s].
     """
 
     period_s: float = 0.04
@@ -74,6 +90,10 @@ class ControllerConfig:
     damping: float = 0.0
     beta_ramp_s: float = 0.5
     slow_reference: bool = True
+    noise_std: float = 0.0
+    settle_sigma: float = 4.0
+    min_gain: float = 0.05
+    settle_hold_s: float = 1.0
 
     def __post_init__(self):
         for key in (
@@ -89,6 +109,10 @@ class ControllerConfig:
                 raise ValueError(f"ControllerConfig.{key} must be a positive number, got {value}")
         if self.depth_mode not in DEPTH_MODES:
             raise ValueError(f"depth_mode must be one of {DEPTH_MODES}, got {self.depth_mode!r}")
+        if not (np.isfinite(self.noise_std) and self.noise_std >= 0.0):
+            raise ValueError(f"ControllerConfig.noise_std must be >= 0, got {self.noise_std}")
+        if not (self.settle_sigma > 0.0 and self.min_gain > 0.0):
+            raise ValueError("ControllerConfig.settle_sigma and min_gain must be > 0")
         if self.damping < 0.0 or self.rcond < 0.0:
             raise ValueError("ControllerConfig.damping and rcond must be >= 0")
 
@@ -172,6 +196,11 @@ class ServoState:
     rho_hat : (N,) per-point inverse depths [1/m] (``point`` mode).
     s_hat : (N, 2) observer's predicted normalised features for the next frame.
     depth_estimate : (N,) depths used at the last update [m].
+    zeta : (N,) filtered depth ratios (``plane`` mode under noise; NaN before the first frame).
+    zeta_var : their variance (of ``log zeta``).
+    rest_frames : frames since the error settled at the noise level (gain averaging).
+    x_prev : (N, 2) normalised features of the last frame (NaN before the first).
+    rls_info : information of the least-squares estimate of ``theta`` under noise [m^2].
     """
 
     V_WC_C: np.ndarray
@@ -180,6 +209,11 @@ class ServoState:
     rho_hat: np.ndarray
     s_hat: np.ndarray
     depth_estimate: np.ndarray
+    zeta: np.ndarray | None = None
+    zeta_var: float = 0.0
+    rest_frames: float = 0.0
+    x_prev: np.ndarray | None = None
+    rls_info: float = 0.0
 
 
 def initial_state(model: ServoModel, config: ControllerConfig) -> ServoState:
@@ -193,7 +227,37 @@ def initial_state(model: ServoModel, config: ControllerConfig) -> ServoState:
         rho_hat=c / d_hat,
         s_hat=model.m_initial[:, :2].copy(),
         depth_estimate=d_hat / c,
+        zeta=np.full(model.num_points, np.nan),
+        x_prev=np.full((model.num_points, 2), np.nan),
+        rls_info=d_hat * d_hat,  # prior: theta = 1/d^ with a std of 1/d^
     )
+
+
+def sigma_normalised(model: ServoModel, config: ControllerConfig) -> float:
+    """The assumed image noise in normalised units (``noise_std`` over the focal length)."""
+    return config.noise_std / float(np.sqrt(model.K[0, 0] * model.K[1, 1]))
+
+
+def averaging_gain(config: ControllerConfig, rest_frames: float) -> float:
+    """Feedback gain after ``rest_frames`` frames at the noise level: ``k`` for the first
+    ``settle_hold_s``, then ``k / (1 + n k T)`` after ``n`` more frames, at least
+    ``min_gain``."""
+    k = config.gain
+    n = rest_frames - round(config.settle_hold_s / config.period_s)
+    if n <= 0.0:
+        return k
+    return max(min(config.min_gain, k), k / (1.0 + n * k * config.period_s))
+
+
+def _rest_frames(config, sigma, state, error_n, xd_dot) -> float:
+    """Update of the count of frames at rest at the noise level (0 without noise)."""
+    if sigma <= 0.0 or state.time_scale < 1.0 or np.any(xd_dot != 0.0):
+        return 0.0
+    level = config.settle_sigma * sigma
+    e = float(np.max(np.abs(error_n)))
+    if e < level:
+        return state.rest_frames + 1.0
+    return 0.0 if e > 2.0 * level else state.rest_frames
 
 
 def servo_step(
@@ -204,6 +268,7 @@ def servo_step(
     features_desired: np.ndarray,
     features_desired_dot: np.ndarray,
     depth_true: np.ndarray | None = None,
+    V_desired_scaled: np.ndarray | None = None,
 ) -> ServoState:
     """One frame of the adaptive IBVS controller (see the module docstring).
 
@@ -212,6 +277,10 @@ def servo_step(
     model, config, state : the controller.
     features, features_desired, features_desired_dot : (2N,) stacked ``[u1, v1, ...]``.
     depth_true : (N,) true depths, needed only by the ``true`` (oracle) mode.
+    V_desired_scaled : (6,) the plan's reference twist ``[omega; v / d_i]`` (optional). Under
+        noise in the ``plane`` mode the feedforward is this twist (translation times the
+        estimated ``d_i``) instead of ``J^+ x_d_dot``: image-space feedforward follows the
+        noisy image along the planar pose ambiguity of small, far targets.
 
     Returns
     -------
@@ -232,11 +301,31 @@ def servo_step(
     x_n = normalize(K, p)
     mode = config.depth_mode
     theta_hat, rho_hat = state.theta_hat, state.rho_hat
+    sigma = sigma_normalised(model, config)
+    zeta, zeta_var = state.zeta, state.zeta_var
+    rls_info = state.rls_info
     if mode == "plane":
-        zeta = model.depth_ratios(p)
-        theta_hat, innovation = dep.plane_correct(
-            theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g
+        try:
+            zeta_meas = model.depth_ratios(p)
+        except ValueError:
+            if not (sigma > 0.0 and np.all(np.isfinite(state.zeta))):
+                raise
+            zeta_meas = None  # a noisy frame's homography is inconsistent: predict only
+        zeta, zeta_var = dep.filter_depth_ratios(
+            state.zeta, state.zeta_var, zeta_meas, x_n, state.V_WC_C, theta_hat, T, sigma
         )
+        if sigma > 0.0:  # recursive least squares on the frame-to-frame motion
+            innovation = x_n - state.s_hat
+            if np.all(np.isfinite(state.x_prev)) and np.all(np.isfinite(state.zeta)):
+                rls_info, th = dep.plane_rls_update(
+                    rls_info, theta_hat, state.x_prev, state.zeta, x_n, state.V_WC_C, T, sigma
+                )
+                lo = float(np.max(zeta)) / g.max_depth_m
+                theta_hat = float(np.clip(th, lo, max(lo, float(np.min(zeta)) / g.min_depth_m)))
+        else:
+            theta_hat, innovation = dep.plane_correct(
+                theta_hat, state.s_hat, x_n, zeta, state.V_WC_C, T, g
+            )
         Z = zeta / theta_hat
     elif mode == "point":
         rho_hat, innovation = dep.point_correct(rho_hat, state.s_hat, x_n, state.V_WC_C, T, g)
@@ -250,15 +339,23 @@ def servo_step(
         Z = config.distance_guess_m * model.zeta_desired
         innovation = x_n - state.s_hat
 
-    J_pinv = damped_pinv(interaction_matrix(K, p, Z), config.rcond, config.damping)
     error = np.asarray(features_desired, dtype=float) - x
     xd_dot = np.asarray(features_desired_dot, dtype=float) if config.feedforward else 0.0 * x
     beta_cap = min(1.0, state.time_scale + T / config.beta_ramp_s)
+    error_n = error.reshape(-1, 2) / np.array([K[0, 0], K[1, 1]])
+    rest = _rest_frames(config, sigma, state, error_n, xd_dot)
+    J = interaction_matrix(K, p, Z)
+    J_pinv = damped_pinv(J, config.rcond, config.damping)
+    ff = xd_dot
+    if (sigma > 0.0 and mode == "plane" and V_desired_scaled is not None
+            and config.feedforward and np.any(xd_dot != 0.0)):
+        V_ref = np.asarray(V_desired_scaled, dtype=float)
+        ff = J @ np.concatenate([V_ref[:3], V_ref[3:] / theta_hat])  # J^+ (J V) = V
     V, beta = bounded_twist(
         J_pinv,
         error,
-        xd_dot,
-        config.gain,
+        ff,
+        averaging_gain(config, rest),
         config.max_angular_speed_radps,
         config.max_linear_speed_mps,
         beta_cap,
@@ -279,4 +376,9 @@ def servo_step(
         rho_hat=rho_hat,
         s_hat=s_hat,
         depth_estimate=Z,
+        zeta=zeta,
+        zeta_var=zeta_var,
+        rest_frames=rest,
+        x_prev=x_n,
+        rls_info=rls_info,
     )

@@ -59,6 +59,7 @@ class AdaptiveIBVSController(LeafSystem):
         self._desired = self.DeclareVectorInputPort("features_desired", 2 * n)
         self._desired_dot = self.DeclareVectorInputPort("features_desired_dot", 2 * n)
         self._true_depth = self.DeclareVectorInputPort("depth", n)
+        self._V_ff = self.DeclareVectorInputPort("V_desired_scaled", 6)
         self.DeclareStateOutputPort("V_WC_C", self._V)
         self.DeclareStateOutputPort("time_scale", self._beta)
         self.DeclareStateOutputPort("depth_estimate", self._depth)
@@ -71,7 +72,10 @@ class AdaptiveIBVSController(LeafSystem):
 
     @staticmethod
     def _pack_observer(s: ServoState) -> np.ndarray:
-        return np.concatenate([[s.theta_hat], s.rho_hat, s.s_hat.ravel()])
+        return np.concatenate(
+            [[s.theta_hat], s.rho_hat, s.s_hat.ravel(), s.zeta, [s.zeta_var, s.rest_frames],
+             s.x_prev.ravel(), [s.rls_info]]
+        )
 
     def _state(self, context) -> ServoState:
         n = self._model.num_points
@@ -81,7 +85,12 @@ class AdaptiveIBVSController(LeafSystem):
             time_scale=context.get_discrete_state(self._beta).GetAtIndex(0),
             theta_hat=obs[0],
             rho_hat=obs[1 : 1 + n].copy(),
-            s_hat=obs[1 + n :].reshape(n, 2).copy(),
+            s_hat=obs[1 + n : 1 + 3 * n].reshape(n, 2).copy(),
+            zeta=obs[1 + 3 * n : 1 + 4 * n].copy(),
+            zeta_var=obs[1 + 4 * n],
+            rest_frames=obs[2 + 4 * n],
+            x_prev=obs[3 + 4 * n : 3 + 6 * n].reshape(n, 2).copy(),
+            rls_info=obs[3 + 6 * n],
             depth_estimate=context.get_discrete_state(self._depth).value().copy(),
         )
 
@@ -97,6 +106,7 @@ class AdaptiveIBVSController(LeafSystem):
             x_d,
             self._desired_dot.Eval(context),
             self._true_depth.Eval(context) if oracle else None,
+            self._V_ff.Eval(context) if self._V_ff.HasValue(context) else None,
         )
         discrete_state.get_mutable_vector(self._V).SetFromVector(new.V_WC_C)
         discrete_state.get_mutable_vector(self._beta).SetAtIndex(0, new.time_scale)
