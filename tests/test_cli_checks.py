@@ -56,7 +56,9 @@ def test_bound():
      ["--duration", "inf"], ["--seed", "-1"], ["--rate", "nan"], ["--rate", "0"],
      ["--gain", "-1"], ["--gain", "nan"], ["--max-linear-speed", "0"], ["--settle-time", "-1"],
      ["--image-tolerance", "0"], ["--noise", "-0.1"], ["--workers", "-1"],
-     ["--focal-error", "0.5"], ["--distance-guess", "inf"]],
+     ["--focal-error", "0.5"], ["--distance-guess", "inf"], ["--noise-px", "-1"],
+     ["--still-frames", "0"], ["--principal-point-error", "0", "nan"],
+     ["--converged-rotation-deg", "0"], ["--settle-window", "-2"]],
 )
 def test_run_refuses_bad_numbers_naming_the_option(tmp_path, capsys, bad):
     out = tmp_path / "r.json"
@@ -70,6 +72,17 @@ def test_run_refuses_bad_numbers_naming_the_option(tmp_path, capsys, bad):
 def test_plan_refuses_bad_numbers(tmp_path, capsys, argv):
     assert main([*argv, "--tasks", ROLL, "--out", str(tmp_path / "p.json")]) == 2
     assert f"{argv[1]} must be" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("grid", [["--noise-px", "0,-0.5"], ["--noise-px", "0,x"],
+                                  ["--focal-error", "0,0.7"]])
+def test_sweep_refuses_bad_grid_values(tmp_path, capsys, grid):
+    """A sweep grid is a comma-separated list: every value is checked before anything runs."""
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--tasks", ROLL, "--out", str(out), "--noise-px", "0", *grid]
+    assert main(argv) == 2
+    assert grid[0] in capsys.readouterr().err
+    assert not (out / "runs").exists()
 
 
 def test_bench_and_tasks_refuse_bad_numbers(tmp_path, capsys):

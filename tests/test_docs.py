@@ -10,7 +10,7 @@ SOURCES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
            *sorted(ROOT.joinpath("vsdrake").rglob("*.py")),
            *sorted(ROOT.joinpath("diagrams").glob("*.py"))]
 #: Markdown files vsdrake writes (outputs, not documentation).
-OUTPUTS = {"report.md"}
+OUTPUTS = {"report.md", "sweep.md", "OUT/sweep.md"}
 
 
 def test_every_cited_markdown_file_exists():

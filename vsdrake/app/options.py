@@ -91,11 +91,19 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--seed": COUNT,
     "--focal-error": Bound(lo=-0.5, hi=0.5, open_lo=True, open_hi=True),
     "--safety-margin": Bound(lo=0.0, hi=1.0, open_hi=True),
+    "--noise-px": NON_NEGATIVE,
+    "--still-frames": Bound(lo=1.0, integer=True),
+    "--principal-point-error": FINITE,
     # run
     "--image-tolerance": POSITIVE,
     "--settle-time": NON_NEGATIVE,
     "--max-time": POSITIVE,
     "--workers": COUNT,
+    "--settle-window": POSITIVE,
+    "--settle-sigma": POSITIVE,
+    "--converged-position-m": POSITIVE,
+    "--converged-relative": NON_NEGATIVE,
+    "--converged-rotation-deg": POSITIVE,
     # plan
     "--samples": Bound(lo=2.0, integer=True),
     # tasks random (ranges of the angles: vsdrake.tasks.suites.random_suite)
@@ -108,6 +116,8 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--tilt-deg": FINITE,
     "--tilt-min-deg": FINITE,
     "--margin": FINITE,
+    "--pixel-size": POSITIVE,
+    "--camera-noise-px": NON_NEGATIVE,
     # bench
     "--repeats": Bound(lo=1.0, integer=True),
     "--sim-time": POSITIVE,
@@ -125,5 +135,20 @@ def validate_numeric_options(args, table: dict[str, Bound] | None = None) -> Non
     options the command does not have are skipped."""
     for option, bound in (NUMERIC_OPTIONS if table is None else table).items():
         dest = _dest(option)
-        if hasattr(args, dest) and not bound.allows(getattr(args, dest)):
-            raise OptionError(f"{option} must be {bound.describe()}, got {getattr(args, dest)}")
+        if not hasattr(args, dest):
+            continue
+        value = getattr(args, dest)
+        if isinstance(value, str):  # a grid of values (`vsdrake sweep`): "0,0.5,1"
+            try:
+                values = [float(x) for x in value.split(",")]
+            except ValueError:
+                raise OptionError(
+                    f"{option}: expected comma-separated numbers, got {value!r}") from None
+        elif isinstance(value, list | tuple):  # nargs="+"
+            values = list(value)
+        else:
+            values = [value]
+        bad = [v for v in values if not bound.allows(v)]
+        if bad:
+            what = f"{bound.describe()} (each value)" if len(values) > 1 else bound.describe()
+            raise OptionError(f"{option} must be {what}, got {value}")
