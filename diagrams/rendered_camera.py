@@ -1,0 +1,270 @@
+"""A rendered camera: Drake's ``RgbdSensor`` (``RenderEngineVtk``, headless EGL) + a detector.
+
+Camera factories have the signature ``factory(scenario, period_s) -> System`` and give a system
+with the ports of :class:`~vsdrake.systems.camera.CameraProjection`: input ``X_WC``; outputs
+``features`` (2N, K's coordinates), ``visible`` (N) and ``depth`` (N, ground truth for the
+metrics only). :func:`pinhole_camera_factory` is the exact projection,
+:func:`rendered_camera_factory` this module's camera::
+
+    X_WC ─┬─▶ FramePoseFromTransform ─▶ SceneGraph (target board) ─▶ RgbdSensor ─color_image─┐
+          ├─────────────────────────────────────────────────────────────▶ DiscDetector ◀──────┘
+          └─▶ CameraProjection (depth, features_exact: metrics only)       │ features, visible
+
+On the arm the sensor sits on the flange, in the arm plant's own SceneGraph
+(:func:`diagrams.arm_plant.make_arm_camera_plant` with ``render=``); the camera system then
+has no scene of its own and takes the plant's ``color_image`` as a second input
+(``with_scene=False``; the loop builders connect it).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    GeometryFrame,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from diagrams.target_geometry import TargetBoard, add_target_geometry, board_layout
+from vsdrake.math.detection import disc_colours, pixel_camera
+from vsdrake.math.se3 import pose
+from vsdrake.systems.camera import CameraProjection
+from vsdrake.systems.detector import DiscDetector
+from vsdrake.systems.scene_pose import FramePoseFromTransform
+from vsdrake.tasks.scenario import Measurements, Scenario
+
+__all__ = [
+    "RENDERER",
+    "RenderUnavailableError",
+    "RenderedCameraSpec",
+    "check_rendering",
+    "add_renderer",
+    "make_rgbd_sensor",
+    "make_rendered_camera",
+    "pinhole_camera_factory",
+    "rendered_camera_factory",
+    "render_measurements",
+    "render_and_detect",
+    "detection_errors_px",
+]
+
+#: Name of the renderer every vsdrake SceneGraph registers.
+RENDERER = "vsdrake_vtk"
+
+
+class RenderUnavailableError(RuntimeError):
+    """This machine cannot render with ``RenderEngineVtk`` (no EGL)."""
+
+
+@dataclass(frozen=True)
+class RenderedCameraSpec:
+    """What the rendered camera needs: the camera, the target and how it is drawn.
+
+    Attributes
+    ----------
+    K : (3, 3) true intrinsics (K's image units). image_bounds : (2, 2) in those units.
+    pixel_size : K's units per pixel (the resolution is the image size over it).
+    points_O : (N, 3) target points (disc centres) [m]. X_WO : (4, 4) target pose.
+    board : disc radius and board margin. bias_correction : correct the discs' perspective
+        bias (:func:`vsdrake.math.detection.correct_perspective_bias`).
+    """
+
+    K: np.ndarray
+    image_bounds: np.ndarray
+    pixel_size: float
+    points_O: np.ndarray
+    X_WO: np.ndarray
+    board: TargetBoard = field(default_factory=TargetBoard)
+    bias_correction: bool = True
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, pixel_size: float | None, **kw):
+        """The spec of a scenario's true camera; ``pixel_size`` from the task's camera."""
+        if pixel_size is None:
+            raise ValueError(
+                "--camera rendered needs camera.pixel_size in the task file (K's image units "
+                "per pixel: 1 when K is in pixels, 1e-5 for 10 um pixels and K in metres)"
+            )
+        return cls(scenario.K_true, scenario.image_bounds, float(pixel_size),
+                   scenario.points_O, scenario.X_WO, **kw)
+
+    def camera_info(self) -> CameraInfo:
+        """Drake's pixel intrinsics (raises if K has skew or the size is not whole pixels)."""
+        K_px, width, height = pixel_camera(self.K, self.image_bounds, self.pixel_size)
+        if abs(K_px[0, 1]) > 1e-12:
+            raise ValueError("the rendered camera does not support a skewed K (K[0, 1] != 0)")
+        return CameraInfo(width, height, K_px[0, 0], K_px[1, 1], K_px[0, 2], K_px[1, 2])
+
+
+def add_renderer(scene_graph: SceneGraph) -> None:
+    """Add the headless VTK renderer (EGL backend, black background) once."""
+    if scene_graph.HasRenderer(RENDERER):
+        return
+    params = RenderEngineVtkParams()
+    params.backend = "EGL"
+    params.default_clear_color = [0.0, 0.0, 0.0]
+    scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(params))
+
+
+def make_rgbd_sensor(parent_id, X_PB: RigidTransform, spec: RenderedCameraSpec) -> RgbdSensor:
+    """An ``RgbdSensor`` whose body frame B is the camera frame C (z forward, x right, y
+    down, as vsdrake's), posed at ``X_PB`` in the SceneGraph frame ``parent_id``."""
+    core = RenderCameraCore(RENDERER, spec.camera_info(), ClippingRange(0.01, 50.0),
+                            RigidTransform())
+    return RgbdSensor(parent_id, X_PB, ColorRenderCamera(core, False),
+                      DepthRenderCamera(core, DepthRange(0.011, 49.0)))
+
+
+def make_rendered_camera(spec: RenderedCameraSpec, period_s: float = 0.04, *,
+                         with_scene: bool = True) -> Diagram:
+    """The rendered camera as a sub-diagram with ``CameraProjection``'s ports.
+
+    Ports: input ``X_WC`` (and ``color_image`` when ``with_scene=False``); outputs
+    ``features``, ``visible`` (detected), ``depth`` (ground truth), ``features_exact`` (the
+    exact projection, metrics only) and, with its own scene, ``color_image``.
+    """
+    check_rendering()
+    radius, _, _ = board_layout(spec.points_O, spec.board)
+    P = np.asarray(spec.points_O, dtype=float)
+    builder = DiagramBuilder()
+    detector = builder.AddNamedSystem("detector", DiscDetector(
+        disc_colours(len(P)), spec.image_bounds, spec.pixel_size,
+        centres_O=P[:, :2] if spec.bias_correction else None, radius_O=radius))
+    truth = builder.AddNamedSystem("projection", CameraProjection(
+        spec.K, P, spec.X_WO, spec.image_bounds, period_s=period_s))
+    pose_in = [truth.GetInputPort("X_WC"), detector.GetInputPort("X_WC")]
+    if with_scene:
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+        add_renderer(scene_graph)
+        add_target_geometry(scene_graph, P, spec.X_WO, spec.board)
+        source = scene_graph.RegisterSource("camera")
+        frame = scene_graph.RegisterFrame(source, GeometryFrame("camera"))
+        mover = builder.AddNamedSystem("camera_frame_pose", FramePoseFromTransform(frame))
+        builder.Connect(mover.get_output_port(), scene_graph.get_source_pose_port(source))
+        sensor = builder.AddNamedSystem("rgbd_sensor",
+                                        make_rgbd_sensor(frame, RigidTransform(), spec))
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        builder.Connect(sensor.color_image_output_port(), detector.GetInputPort("color_image"))
+        builder.ExportOutput(sensor.color_image_output_port(), "color_image")
+        pose_in.append(mover.GetInputPort("X_WF"))
+    else:
+        builder.ExportInput(detector.GetInputPort("color_image"), "color_image")
+    builder.ExportInput(pose_in[0], "X_WC")
+    for port in pose_in[1:]:
+        builder.ConnectInput("X_WC", port)
+    builder.ExportOutput(detector.GetOutputPort("features"), "features")
+    builder.ExportOutput(detector.GetOutputPort("visible"), "visible")
+    builder.ExportOutput(truth.GetOutputPort("depth"), "depth")
+    builder.ExportOutput(truth.GetOutputPort("features"), "features_exact")
+    diagram = builder.Build()
+    diagram.set_name("rendered_camera")
+    return diagram
+
+
+def pinhole_camera_factory(scenario: Scenario, period_s: float):
+    """The exact pinhole camera (:class:`CameraProjection`, with the scenario's noise)."""
+    return CameraProjection(scenario.K_true, scenario.points_O, scenario.X_WO,
+                            scenario.image_bounds, noise_std=scenario.noise_std,
+                            seed=scenario.seed, period_s=period_s)
+
+
+def _rendered(spec, with_scene, scenario, period_s):
+    return make_rendered_camera(spec, period_s, with_scene=with_scene)
+
+
+def rendered_camera_factory(spec: RenderedCameraSpec, *, with_scene: bool = True):
+    """A camera factory ``(scenario, period_s) -> rendered camera`` (picklable)."""
+    return functools.partial(_rendered, spec, with_scene)
+
+
+def render_and_detect(spec: RenderedCameraSpec, X_WC_list):
+    """Render and detect at fixed camera poses: ``[(features (N, 2), visible (N,), image)]``."""
+    camera = make_rendered_camera(spec)
+    context = camera.CreateDefaultContext()
+    out = []
+    for X_WC in X_WC_list:
+        camera.GetInputPort("X_WC").FixValue(context, RigidTransform(np.asarray(X_WC, float)))
+        f = camera.GetOutputPort("features").Eval(context).reshape(-1, 2).copy()
+        v = camera.GetOutputPort("visible").Eval(context) > 0.5
+        image = np.array(camera.GetOutputPort("color_image").Eval(context).data)
+        out.append((f, v, image))
+    return out
+
+
+def render_measurements(scenario: Scenario, spec: RenderedCameraSpec,
+                        auxiliary_offset_C) -> Scenario:
+    """Teach by showing: the scenario with its initial, desired and auxiliary images rendered
+    at those poses and detected (the planner then sees detected features only).
+
+    Raises
+    ------
+    ValueError naming the view and the discs when a disc is not visible whole in a view.
+    """
+    X_aux = scenario.X_WC_initial @ pose(np.eye(3), np.asarray(auxiliary_offset_C, float))
+    views = {"initial": scenario.X_WC_initial, "desired": scenario.X_WC_desired,
+             "auxiliary": X_aux}
+    images = {}
+    for (label, _), (f, v, _) in zip(views.items(), render_and_detect(spec, views.values()),
+                                     strict=True):
+        if not np.all(v):
+            raise ValueError(
+                f"task {scenario.name!r}: {label} view: disc(s) {np.flatnonzero(~v).tolist()} "
+                "not visible whole in the rendered image")
+        images[label] = f
+    m = scenario.measurements
+    meas = Measurements(m.K, images["initial"], images["desired"], images["auxiliary"],
+                        m.image_bounds)
+    return replace(scenario, measurements=meas)
+
+
+_RENDER_CHECK: list = []
+
+
+def check_rendering() -> None:
+    """Render one tiny frame once per process; raise :class:`RenderUnavailableError` with the
+    reason if this machine cannot (no EGL: e.g. a missing libEGL / GPU-less driver)."""
+    if _RENDER_CHECK:
+        if _RENDER_CHECK[0] is not None:
+            raise RenderUnavailableError(_RENDER_CHECK[0])
+        return
+    try:
+        builder = DiagramBuilder()
+        scene_graph = builder.AddSystem(SceneGraph())
+        add_renderer(scene_graph)
+        spec = RenderedCameraSpec(np.array([[16.0, 0, 8], [0, 16, 8], [0, 0, 1]]),
+                                  np.array([[0, 16.0], [0, 16.0]]), 1.0,
+                                  np.zeros((1, 3)), np.eye(4))
+        sensor = builder.AddSystem(make_rgbd_sensor(scene_graph.world_frame_id(),
+                                                    RigidTransform(), spec))
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        diagram = builder.Build()
+        ctx = diagram.CreateDefaultContext()
+        sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx))
+    except Exception as err:  # noqa: BLE001 - reported in the user's words
+        _RENDER_CHECK.append(
+            f"this machine cannot render with Drake's RenderEngineVtk (EGL backend): "
+            f"{type(err).__name__}: {err}. Use --camera pinhole, or install an EGL driver "
+            "(e.g. libegl1 / Mesa's llvmpipe).")
+        raise RenderUnavailableError(_RENDER_CHECK[0]) from None
+    _RENDER_CHECK.append(None)
+
+
+def detection_errors_px(features, features_exact, visible, pixel_size):
+    """Per-frame detection error [px] of the visible points: (frames, N) with NaN elsewhere."""
+    f = np.asarray(features, float).reshape(len(features), -1, 2)
+    g = np.asarray(features_exact, float).reshape(f.shape)
+    err = np.linalg.norm(f - g, axis=-1) / float(pixel_size)
+    return np.where(np.asarray(visible) > 0.5, err, np.nan)
+

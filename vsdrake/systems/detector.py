@@ -1,0 +1,116 @@
+"""Feature detector: colour image -> target features and their visibility."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.sensors import ImageRgba8U
+
+from ..math.detection import (
+    DetectionParams,
+    correct_perspective_bias,
+    detect_discs,
+    pixels_to_image,
+)
+
+__all__ = ["DiscDetector"]
+
+
+class DiscDetector(LeafSystem):
+    """Finds the target's coloured discs in a colour image (:mod:`vsdrake.math.detection`).
+
+    .. pydrake_system::
+
+        name: DiscDetector
+        input_ports:
+        - color_image
+        - X_WC
+        output_ports:
+        - features
+        - visible
+
+    - ``color_image`` (abstract ``ImageRgba8U``): the rendered image.
+    - ``X_WC`` (abstract ``RigidTransform``, optional): the camera pose, used only as the key
+      of a one-entry memo. The scene is static, so the image is a pure function of the pose;
+      with the key, a pose already detected is not rendered again (Drake recomputes the image
+      after every event otherwise: two or three renders per camera frame). Not state: the
+      outputs never depend on history.
+    - ``features`` (2N): disc centroids in K's image coordinates ``[u1, v1, ...]`` (NaN where
+      not visible).
+    - ``visible`` (N): 1 for a disc found whole (see :func:`~vsdrake.math.detection.detect_discs`).
+
+    Parameters
+    ----------
+    colours : (N, 3) disc colours in point order. image_bounds : (2, 2) in K's units.
+    pixel_size : K's units per pixel.
+    centres_O : (N, 2) disc centres on the board, or None; with ``radius_O`` they enable the
+        perspective-bias correction (:func:`~vsdrake.math.detection.correct_perspective_bias`).
+    radius_O : disc radius on the board (same units as ``centres_O``).
+    params : detection thresholds.
+
+    Attributes
+    ----------
+    frame_times_s : list of ``(render_s, detect_s)`` wall times of every frame actually
+        rendered (diagnostics, outside the Context).
+    """
+
+    def __init__(self, colours, image_bounds, pixel_size, *, centres_O=None, radius_O=None,
+                 params: DetectionParams | None = None):
+        super().__init__()
+        self._colours = np.asarray(colours, dtype=float)
+        self._bounds = np.asarray(image_bounds, dtype=float)
+        self._pixel = float(pixel_size)
+        self._centres = None if centres_O is None else np.asarray(centres_O, float)[:, :2]
+        self._radius = radius_O
+        self._params = params or DetectionParams()
+        self._memo_key = None
+        self._memo = None
+        self.frame_times_s: list[tuple[float, float]] = []
+        n = len(self._colours)
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U())
+        )
+        self._pose = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self._detection = self.DeclareCacheEntry(
+            "detection",
+            ValueProducer(
+                allocate=AbstractValue.Make((np.zeros(2 * n), np.zeros(n))).Clone,
+                calc=self._calc_detection,
+            ),
+            {self.all_sources_ticket()},
+        )
+        self.DeclareVectorOutputPort("features", 2 * n, self._calc_features)
+        self.DeclareVectorOutputPort("visible", n, self._calc_visible)
+
+    def detect(self, rgba: np.ndarray):
+        """Features (2N) and visibility (N, float) of one image (H, W, 4) uint8."""
+        centroids, visible, _ = detect_discs(rgba, self._colours, self._params)
+        if self._centres is not None and self._radius is not None:
+            centroids = correct_perspective_bias(centroids, visible, self._centres, self._radius)
+        features = pixels_to_image(centroids, self._bounds, self._pixel)
+        return features.ravel(), visible.astype(float)
+
+    def _calc_detection(self, context, value) -> None:
+        key = None
+        if self._pose.HasValue(context):
+            key = self._pose.Eval(context).GetAsMatrix34().tobytes()
+            if key == self._memo_key:
+                value.set_value(self._memo)
+                return
+        t0 = time.perf_counter()
+        image = self._image.Eval(context)
+        t1 = time.perf_counter()
+        result = self.detect(np.asarray(image.data))
+        self.frame_times_s.append((t1 - t0, time.perf_counter() - t1))
+        self._memo_key, self._memo = key, result
+        value.set_value(result)
+
+    def _calc_features(self, context, output) -> None:
+        output.SetFromVector(self._detection.Eval(context)[0])
+
+    def _calc_visible(self, context, output) -> None:
+        output.SetFromVector(self._detection.Eval(context)[1])
