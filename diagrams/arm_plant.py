@@ -241,7 +241,11 @@ class CameraPoseFromState(LeafSystem):
 
 
 def make_arm_camera_plant(
-    X_WC_initial: np.ndarray, *, config: ArmConfig | None = None, meshcat: Meshcat | None = None
+    X_WC_initial: np.ndarray,
+    *,
+    config: ArmConfig | None = None,
+    meshcat: Meshcat | None = None,
+    render=None,
 ) -> Diagram:
     """Build the arm camera plant; its default context starts with the camera at ``X_WC_initial``.
 
@@ -267,6 +271,10 @@ def make_arm_camera_plant(
     config : ArmConfig or None (defaults).
     meshcat : pydrake.geometry.Meshcat or None
         If given, a ``MeshcatVisualizer`` of the arm is added inside the diagram.
+    render : :class:`diagrams.rendered_camera.RenderedCameraSpec` or None
+        If given, the target board is drawn in the plant's SceneGraph and an ``RgbdSensor``
+        (``RenderEngineVtk``) is attached to the camera frame C on the flange; the diagram then
+        also exports ``color_image`` (abstract ``ImageRgba8U``), the other ports unchanged.
 
     Returns
     -------
@@ -340,6 +348,20 @@ def make_arm_camera_plant(
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    if render is not None:
+        from diagrams.rendered_camera import add_renderer, check_rendering, make_rgbd_sensor
+        from diagrams.target_geometry import add_target_geometry
+
+        check_rendering()
+        add_renderer(scene_graph)
+        add_target_geometry(scene_graph, render.points_O, render.X_WO, render.board)
+        body_frame = plant.GetBodyFrameIdOrThrow(camera_frame.body().index())
+        sensor = builder.AddNamedSystem(
+            "rgbd_sensor",
+            make_rgbd_sensor(body_frame, camera_frame.GetFixedPoseInBodyFrame(), render),
+        )
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        builder.ExportOutput(sensor.color_image_output_port(), "color_image")
 
     builder.ExportInput(diffik.get_input_port(), "V_WC_C")
     builder.ExportOutput(pose.GetOutputPort("X_WC"), "X_WC")

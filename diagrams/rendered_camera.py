@@ -58,6 +58,7 @@ __all__ = [
     "render_measurements",
     "render_and_detect",
     "detection_errors_px",
+    "rendered_camera_metrics",
 ]
 
 #: Name of the renderer every vsdrake SceneGraph registers.
@@ -268,3 +269,28 @@ def detection_errors_px(features, features_exact, visible, pixel_size):
     err = np.linalg.norm(f - g, axis=-1) / float(pixel_size)
     return np.where(np.asarray(visible) > 0.5, err, np.nan)
 
+
+
+def rendered_camera_metrics(camera: Diagram, record) -> dict:
+    """Results of a run with a detecting camera (``camera`` from :func:`make_rendered_camera`).
+
+    ``detection_error_px_rms`` / ``_max``: detected against exactly projected disc centres, over
+    the visible points of every logged frame [px] (metrics only); ``render_detect_time_ms_mean``
+    (and its two parts): wall time per rendered frame; ``rendered_frames``.
+    """
+    detector = camera.GetSubsystemByName("detector")
+    exact = record.extra.get("camera_features_exact")
+    out = {"camera": "rendered"}
+    if exact is not None and len(exact):
+        err = detection_errors_px(record.features, exact, record.visible, detector.pixel_size)
+        err = err[np.isfinite(err)]
+        if err.size:
+            out["detection_error_px_rms"] = float(np.sqrt(np.mean(err**2)))
+            out["detection_error_px_max"] = float(err.max())
+    times = np.asarray(detector.frame_times_s, dtype=float).reshape(-1, 2)
+    out["rendered_frames"] = int(len(times))
+    if len(times):
+        out["render_time_ms_mean"] = float(1e3 * times[:, 0].mean())
+        out["detect_time_ms_mean"] = float(1e3 * times[:, 1].mean())
+        out["render_detect_time_ms_mean"] = float(1e3 * times.sum(axis=1).mean())
+    return out

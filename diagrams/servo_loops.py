@@ -14,18 +14,21 @@ or constant desired features (classical IBVS). The camera plant comes from a fac
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+
+import functools
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 
 from diagrams.camera_plants import CameraPlantFactory, make_free_flying_camera
+from diagrams.rendered_camera import pinhole_camera_factory, rendered_camera_metrics
 from vsdrake.math.decomposition import decompose_with_auxiliary
 from vsdrake.math.plan_images import plan_from_images
 from vsdrake.math.planning import ImagePlan, PlanLimits
 from vsdrake.math.servo import ControllerConfig, ServoModel
-from vsdrake.systems.camera import CameraProjection
 from vsdrake.systems.controller import AdaptiveIBVSController
 from vsdrake.systems.planner import ImageTrajectoryPlanner
 from vsdrake.tasks.scenario import Scenario
@@ -74,6 +77,9 @@ class ServoLoop:
     decomposition: object
     systems: dict = field(default_factory=dict)
     loggers: dict[str, VectorLogSink] = field(default_factory=dict)
+    #: ``extra_metrics(record) -> dict`` added to the results (the rendered camera's
+    #: detection errors and render + detection time), or None.
+    extra_metrics: Callable | None = None
 
 
 def plan_limits_for(config: ControllerConfig, duration_s: float | None = None) -> PlanLimits:
@@ -103,29 +109,39 @@ def plan_scenario(
     )
 
 
-def _wire(builder, scenario, config, reference, model, plant_factory, extra):
-    meas = scenario.measurements
+def _add_frame_recorder(builder, camera, plant, reference, config, saving):
+    from vsdrake.systems.frame_recorder import FrameRecorder
+
+    detector = camera.GetSubsystemByName("detector")
+    n = camera.GetOutputPort("visible").size()
+    recorder = builder.AddNamedSystem("frame_recorder", FrameRecorder(
+        n, detector.image_bounds, detector.pixel_size, config.period_s, saving))
+    source = plant if plant.HasOutputPort("color_image") else camera
+    builder.Connect(source.GetOutputPort("color_image"), recorder.GetInputPort("color_image"))
+    for port in ("features", "features_exact"):
+        builder.Connect(camera.GetOutputPort(port), recorder.GetInputPort(port))
+    builder.Connect(reference["features_desired"], recorder.GetInputPort("features_desired"))
+    return recorder
+
+
+def _wire(builder, scenario, config, reference, model, plant_factory, extra, camera_factory,
+          save_frames=None):
     plant = builder.AddNamedSystem("camera_plant", plant_factory(scenario.X_WC_initial))
-    camera = builder.AddNamedSystem(
-        "camera",
-        CameraProjection(
-            scenario.K_true,
-            scenario.points_O,
-            scenario.X_WO,
-            meas.image_bounds,
-            noise_std=scenario.noise_std,
-            seed=scenario.seed,
-            period_s=config.period_s,
-        ),
-    )
+    camera_factory = camera_factory or pinhole_camera_factory
+    camera = builder.AddNamedSystem("camera", camera_factory(scenario, config.period_s))
     controller = builder.AddNamedSystem("controller", AdaptiveIBVSController(model, config))
     builder.Connect(plant.GetOutputPort("X_WC"), camera.GetInputPort("X_WC"))
+    if camera.HasInputPort("color_image"):  # a rendered camera fed by the plant's sensor
+        builder.Connect(plant.GetOutputPort("color_image"), camera.GetInputPort("color_image"))
     builder.Connect(camera.GetOutputPort("features"), controller.GetInputPort("features"))
     builder.Connect(camera.GetOutputPort("depth"), controller.GetInputPort("depth"))
     builder.Connect(controller.GetOutputPort("V_WC_C"), plant.GetInputPort("V_WC_C"))
     for port in ("features_desired", "features_desired_dot"):
         builder.Connect(reference[port], controller.GetInputPort(port))
     systems = {"controller": controller, "camera": camera, "plant": plant, **extra}
+    if save_frames is not None and camera.HasOutputPort("features_exact"):
+        systems["frame_recorder"] = _add_frame_recorder(
+            builder, camera, plant, reference, config, save_frames)
     loggers = {}
     for name, (key, port) in LOGGED_SIGNALS.items():
         source = reference[port] if key == "reference" else systems[key].GetOutputPort(port)
@@ -141,7 +157,18 @@ def _wire(builder, scenario, config, reference, model, plant_factory, extra):
             logger = LogVectorOutput(port, builder, config.period_s)
             logger.set_name(f"log_plant_{port.get_name()}")
             loggers[f"plant_{port.get_name()}"] = logger
+    if camera.HasOutputPort("features_exact"):  # metrics of a detecting camera
+        logger = LogVectorOutput(camera.GetOutputPort("features_exact"), builder, config.period_s)
+        logger.set_name("log_camera_features_exact")
+        loggers["camera_features_exact"] = logger
     return systems, loggers
+
+
+def _extra_metrics(systems):
+    camera = systems["camera"]
+    if not camera.HasOutputPort("features_exact"):
+        return None
+    return functools.partial(rendered_camera_metrics, camera)
 
 
 def build_planned_ibvs(
@@ -151,11 +178,17 @@ def build_planned_ibvs(
     camera_plant_factory: CameraPlantFactory = make_free_flying_camera,
     duration_s: float | None = None,
     policy: str = "margin",
+    camera_factory=None,
+    save_frames=None,
 ) -> ServoLoop:
     """The planned-IBVS closed loop (paper Sections II-V) for one scenario.
 
     The plan is made from the scenario's measurements only (images, believed K); its duration
     follows from the controller's velocity bounds unless ``duration_s`` fixes it.
+    ``camera_factory(scenario, period_s)`` makes the camera (default: the exact pinhole
+    projection; :func:`diagrams.rendered_camera.rendered_camera_factory` renders and detects);
+    ``save_frames`` (a :class:`vsdrake.systems.frame_recorder.FrameSaving`) writes annotated
+    frames of a rendered camera.
     """
     config = config or ControllerConfig()
     meas = scenario.measurements
@@ -175,13 +208,16 @@ def build_planned_ibvs(
         model,
         camera_plant_factory,
         {"reference": planner},
+        camera_factory,
+        save_frames,
     )
     builder.Connect(
         systems["controller"].GetOutputPort("time_scale"), planner.GetInputPort("time_scale")
     )
     diagram = builder.Build()
     diagram.set_name("planned_ibvs")
-    return ServoLoop(diagram, "planned", scenario, config, plan, dec, systems, loggers)
+    return ServoLoop(diagram, "planned", scenario, config, plan, dec, systems, loggers,
+                     _extra_metrics(systems))
 
 
 def build_classical_ibvs(
@@ -189,6 +225,8 @@ def build_classical_ibvs(
     config: ControllerConfig | None = None,
     *,
     camera_plant_factory: CameraPlantFactory = make_free_flying_camera,
+    camera_factory=None,
+    save_frames=None,
 ) -> ServoLoop:
     """Classical IBVS: the same controller regulating to the constant desired image.
 
@@ -211,7 +249,9 @@ def build_classical_ibvs(
     for port, system in sources.items():
         builder.AddNamedSystem(f"reference_{port}", system)
         reference[port] = system.get_output_port()
-    systems, loggers = _wire(builder, scenario, config, reference, model, camera_plant_factory, {})
+    systems, loggers = _wire(builder, scenario, config, reference, model, camera_plant_factory, {},
+                             camera_factory, save_frames)
     diagram = builder.Build()
     diagram.set_name("classical_ibvs")
-    return ServoLoop(diagram, "classical", scenario, config, None, dec, systems, loggers)
+    return ServoLoop(diagram, "classical", scenario, config, None, dec, systems, loggers,
+                     _extra_metrics(systems))

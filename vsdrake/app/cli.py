@@ -7,7 +7,7 @@ import logging
 import os
 import sys
 
-from vsdrake.app.runner import METHODS, PLANTS, RunConfig, plan_task
+from vsdrake.app.runner import CAMERAS, METHODS, PLANTS, RunConfig, plan_task
 from vsdrake.jsonio import write_json
 from vsdrake.math.servo import DEPTH_MODES, ControllerConfig
 from vsdrake.sim.simulate import RunOptions
@@ -73,6 +73,9 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         save_logs=getattr(args, "save_logs", None),
         plots=getattr(args, "plots", None),
         meshcat=getattr(args, "meshcat", None),
+        camera=getattr(args, "camera", "pinhole"),
+        save_frames=getattr(args, "save_frames", None),
+        frame_every=getattr(args, "frame_every", 10),
     )
 
 
@@ -107,6 +110,14 @@ def cmd_run(args) -> int:
 
     suite = load_tasks(args.tasks)
     config = config_from_args(args, args.method)
+    if config.camera == "rendered":
+        from vsdrake.app.runner import check_rendered_camera
+
+        try:
+            check_rendered_camera(suite)
+        except RuntimeError as err:  # this machine cannot render
+            print(f"vsdrake run: error: {err}", file=sys.stderr)
+            return 2
 
     def progress(done: int, total: int, r: dict) -> None:
         print(f"[{done}/{total}] {r['name']}: {r['status']}", flush=True)
@@ -214,6 +225,15 @@ def add_run_parser(sub) -> None:
     r.add_argument("--resume", action="store_true",
                    help="keep the results in OUT.jsonl and run only the missing tasks")
     r.add_argument("-q", "--quiet", action="store_true", help="no line per finished task")
+    cam = r.add_argument_group("camera")
+    cam.add_argument("--camera", choices=CAMERAS, default="pinhole",
+                     help="pinhole: exact projection; rendered: Drake RgbdSensor images and a "
+                          "disc detector (needs camera.pixel_size in the task file)")
+    cam.add_argument("--save-frames", default=None, metavar="DIR",
+                     help="write every --frame-every-th camera frame as a PNG with the detected "
+                          "(+), exact (x) and reference (square) points (--camera rendered)")
+    cam.add_argument("--frame-every", type=int, default=10, metavar="K",
+                     help="frame interval of --save-frames (default 10)")
     add_controller_arguments(r)
     r.set_defaults(func=cmd_run)
 

@@ -17,11 +17,12 @@ from vsdrake.math.servo import ControllerConfig
 from vsdrake.sim.simulate import RunOptions
 from vsdrake.tasks import Task, TaskSuite
 
-__all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "METHODS", "PLANTS"]
+__all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "METHODS", "PLANTS", "CAMERAS"]
 
 log = logging.getLogger(__name__)
 METHODS = ("planned", "classical")
 PLANTS = ("free", "arm")
+CAMERAS = ("pinhole", "rendered")
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,10 @@ class RunConfig:
     meshcat : HTML file for a 3D replay of each run (Drake ``Meshcat``, see
         :mod:`diagrams.replay`; None: no replay), one file per task: the task name is
         inserted before the suffix, or replaces ``{name}`` (:func:`replay_path`).
+    camera : ``"pinhole"`` (exact projection) or ``"rendered"`` (Drake ``RgbdSensor`` and the
+        disc detector, :mod:`diagrams.rendered_camera`; needs ``camera.pixel_size``).
+    save_frames : directory for every ``frame_every``-th annotated camera frame (rendered
+        camera only; None: none). frame_every : that k.
     """
 
     method: str = "planned"
@@ -57,6 +62,9 @@ class RunConfig:
     save_logs: str | None = None
     plots: str | None = None
     meshcat: str | None = None
+    camera: str = "pinhole"
+    save_frames: str | None = None
+    frame_every: int = 10
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -67,6 +75,15 @@ class RunConfig:
             raise ValueError(f"noise_std must be >= 0, got {self.noise_std}")
         if not -0.5 < self.focal_error < 0.5:
             raise ValueError(f"focal_error must be in (-0.5, 0.5), got {self.focal_error}")
+        if self.camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
+        if self.camera == "rendered" and self.noise_std > 0.0:
+            raise ValueError("--noise adds noise to the pinhole camera only; the rendered "
+                             "camera's noise comes from its images (use --camera pinhole)")
+        if self.save_frames and self.camera != "rendered":
+            raise ValueError("--save-frames needs --camera rendered")
+        if int(self.frame_every) < 1:
+            raise ValueError(f"--frame-every must be >= 1, got {self.frame_every}")
 
 
 def _believed_K(K: np.ndarray, focal_error: float) -> np.ndarray | None:
@@ -132,8 +149,6 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
             path = _planned_path_O(suite, task, config)
         meshcat = None if replay is None else replay.meshcat
         factory, X_WO = arm_task_setup(task, meshcat=meshcat, path_O=path)
-    if replay is not None:
-        factory = replay.wrap(factory)
     sc = scenario_from_task(
         suite,
         task,
@@ -142,12 +157,71 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
         noise_std=config.noise_std,
         seed=config.seed,
     )
-    kw = {} if factory is None else {"camera_plant_factory": factory}
+    kw = {}
+    if config.camera == "rendered":
+        sc, factory, kw = _rendered_setup(suite, task, config, sc, factory)
+    if replay is not None:
+        factory = replay.wrap(factory)
+    if factory is not None:
+        kw["camera_plant_factory"] = factory
     if config.method == "planned":
         return build_planned_ibvs(
             sc, config.controller, duration_s=config.duration_s, policy=config.policy, **kw
         )
     return build_classical_ibvs(sc, config.controller, **kw)
+
+
+def check_rendered_camera(suite: TaskSuite) -> None:
+    """Before a run with ``--camera rendered``: every task's camera has a ``pixel_size`` and a
+    whole number of pixels (ValueError naming the task), and this machine can render
+    (:class:`diagrams.rendered_camera.RenderUnavailableError`, checked once)."""
+    from diagrams.rendered_camera import check_rendering
+    from vsdrake.math.detection import pixel_camera
+
+    for task in suite.tasks:
+        camera = suite.camera_for(task)
+        if camera.pixel_size is None:
+            raise ValueError(
+                f"task {task.name!r}: camera.pixel_size is needed by --camera rendered (K's "
+                "image units per pixel: 1 when K is in pixels, 1e-5 for 10 um pixels)")
+        try:
+            pixel_camera(camera.K, camera.image_bounds, camera.pixel_size)
+        except ValueError as err:
+            raise ValueError(f"task {task.name!r}: {err}") from None
+    check_rendering()
+
+
+def frames_directory(config: RunConfig, task_name: str) -> str | None:
+    """Where a task's annotated frames go: ``--save-frames DIR`` (or, with ``--plots`` and the
+    rendered camera, ``PLOTS/frames``), in a per-task sub-directory."""
+    root = config.save_frames
+    if root is None and config.plots and config.camera == "rendered":
+        root = str(Path(config.plots) / "frames")
+    return None if root is None else str(Path(root) / f"{task_name}_{config.method}")
+
+
+def _rendered_setup(suite, task, config, sc, factory):
+    """Teach by showing with the rendered camera: the three planning images rendered and
+    detected; the camera factory (on the arm: the sensor in the arm's SceneGraph)."""
+    import functools
+
+    from diagrams.rendered_camera import (
+        RenderedCameraSpec,
+        render_measurements,
+        rendered_camera_factory,
+    )
+    from vsdrake.systems.frame_recorder import FrameSaving
+
+    spec = RenderedCameraSpec.from_scenario(sc, suite.camera_for(task).pixel_size)
+    sc = render_measurements(sc, spec, task.auxiliary_offset_C)
+    on_arm = config.plant == "arm"
+    if on_arm:
+        factory = functools.partial(factory, render=spec)
+    kw = {"camera_factory": rendered_camera_factory(spec, with_scene=not on_arm)}
+    frames = frames_directory(config, task.name)
+    if frames is not None:
+        kw["save_frames"] = FrameSaving(frames, config.frame_every, "frame")
+    return sc, factory, kw
 
 
 def _error_result(task: Task, config: RunConfig, err: Exception, wall: float) -> dict:

@@ -86,6 +86,16 @@ class DiscDetector(LeafSystem):
         self.DeclareVectorOutputPort("features", 2 * n, self._calc_features)
         self.DeclareVectorOutputPort("visible", n, self._calc_visible)
 
+    @property
+    def image_bounds(self) -> np.ndarray:
+        """(2, 2) image bounds in K's units."""
+        return self._bounds.copy()
+
+    @property
+    def pixel_size(self) -> float:
+        """K's image units per pixel."""
+        return self._pixel
+
     def detect(self, rgba: np.ndarray):
         """Features (2N) and visibility (N, float) of one image (H, W, 4) uint8."""
         centroids, visible, _ = detect_discs(rgba, self._colours, self._params)
