@@ -128,9 +128,12 @@ def make_rgbd_sensor(parent_id, X_PB: RigidTransform, spec: RenderedCameraSpec) 
                       DepthRenderCamera(core, DepthRange(0.011, 49.0)))
 
 
-def make_rendered_camera(spec: RenderedCameraSpec, period_s: float = 0.04, *,
+def make_rendered_camera(spec: RenderedCameraSpec, period_s: float | None = None, *,
                          with_scene: bool = True) -> Diagram:
     """The rendered camera as a sub-diagram with ``CameraProjection``'s ports.
+
+    ``period_s``: the camera frame period; one image per frame (see
+    :class:`~vsdrake.systems.detector.DiscDetector`); None: one image per pose.
 
     Ports: input ``X_WC`` (and ``color_image`` when ``with_scene=False``); outputs
     ``features``, ``visible`` (detected), ``depth`` (ground truth), ``features_exact`` (the
@@ -142,10 +145,13 @@ def make_rendered_camera(spec: RenderedCameraSpec, period_s: float = 0.04, *,
     builder = DiagramBuilder()
     detector = builder.AddNamedSystem("detector", DiscDetector(
         disc_colours(len(P)), spec.image_bounds, spec.pixel_size,
-        centres_O=P[:, :2] if spec.bias_correction else None, radius_O=radius))
+        centres_O=P[:, :2] if spec.bias_correction else None, radius_O=radius,
+        period_s=period_s))
     truth = builder.AddNamedSystem("projection", CameraProjection(
-        spec.K, P, spec.X_WO, spec.image_bounds, period_s=period_s))
-    pose_in = [truth.GetInputPort("X_WC"), detector.GetInputPort("X_WC")]
+        spec.K, P, spec.X_WO, spec.image_bounds))
+    # the ground truth of the very pose each image was taken at
+    builder.Connect(detector.GetOutputPort("X_WC_image"), truth.GetInputPort("X_WC"))
+    pose_in = [detector.GetInputPort("X_WC")]
     if with_scene:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         add_renderer(scene_graph)

@@ -92,9 +92,37 @@ def _throughput(n_tasks: int, workers: int, method: str) -> dict:
             "converged": sum(r["status"] == "converged" for r in results)}
 
 
+def _render_cost(frames: int) -> dict:
+    """Render + detection time per 800x800 frame (f = 800 px, 0.2 m target at ~1 m, the
+    camera moving and rolling between frames so that every frame is rendered anew)."""
+    import numpy as np
+    from pydrake.math import RigidTransform
+
+    from diagrams.rendered_camera import RenderedCameraSpec, make_rendered_camera
+    from vsdrake.math.se3 import pose, rotation_z
+    from vsdrake.tasks.suites import square_target
+
+    K = np.array([[800.0, 0.0, 400.0], [0.0, 800.0, 400.0], [0.0, 0.0, 1.0]])
+    spec = RenderedCameraSpec(K, np.array([[0.0, 800.0], [0.0, 800.0]]), 1.0,
+                              square_target(0.2), np.eye(4))
+    camera = make_rendered_camera(spec)
+    context = camera.CreateDefaultContext()
+    detector = camera.GetSubsystemByName("detector")
+    for k in range(frames + 1):  # the first frame (renderer warm-up) is not counted
+        s = k / max(frames, 1)
+        X_WC = pose(rotation_z(np.pi * s), np.array([0.05 * s, 0.0, -1.0 + 0.3 * s]))
+        camera.GetInputPort("X_WC").FixValue(context, RigidTransform(X_WC))
+        camera.GetOutputPort("features").Eval(context)
+    times = np.asarray(detector.frame_times_s[1:])
+    return {"frames": int(len(times)), "resolution": [800, 800],
+            "render_ms_median": float(1e3 * np.median(times[:, 0])),
+            "detect_ms_median": float(1e3 * np.median(times[:, 1])),
+            "render_detect_ms_median": float(1e3 * np.median(times.sum(axis=1)))}
+
+
 def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float = 8.0,
               samples: int = 1000, task: str = "paper_sim1", throughput_tasks: int = 0,
-              workers: int = 2) -> dict:
+              workers: int = 2, render_frames: int = 60) -> dict:
     """Measure and return (and write to ``out`` as JSON) the benchmark figures.
 
     Parameters
@@ -106,6 +134,8 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
     task : built-in paper task to use.
     throughput_tasks : if > 0, also time ``vsdrake run`` (planned) on a random suite of this
         many tasks with ``workers`` processes.
+    render_frames : if > 0, the rendered camera's render + detection time per 800x800 frame
+        over this many frames (``render_camera``; target <= 40 ms median).
     """
     from diagrams.camera_plants import make_free_flying_camera, make_symbolic_free_flying_camera
     from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
@@ -128,6 +158,11 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
                 "numpy_us_per_step": 1e6 * statistics.median(base),
                 "ratio_drake_over_numpy": statistics.median(ratios),
             }
+    if render_frames > 0:
+        try:
+            result["render_camera"] = _render_cost(render_frames)
+        except RuntimeError as err:  # this machine cannot render
+            result["render_camera"] = {"unavailable": str(err)}
     if throughput_tasks > 0:
         result["throughput_planned"] = _throughput(throughput_tasks, workers, "planned")
     if out is not None:
@@ -144,6 +179,13 @@ def format_bench(result: dict) -> str:
             lines.append(f"{key:28s} drake {r['drake_us_per_step']:7.1f} us/step   numpy "
                          f"{r['numpy_us_per_step']:7.1f} us/step   ratio "
                          f"{r['ratio_drake_over_numpy']:.2f} (target <= 1.0)")
+    r = result.get("render_camera")
+    if r and "render_detect_ms_median" in r:
+        lines.append(f"rendered camera 800x800: render + detect {r['render_detect_ms_median']:.1f} "
+                     f"ms/frame median (render {r['render_ms_median']:.1f}, detect "
+                     f"{r['detect_ms_median']:.1f}; {r['frames']} frames; target <= 40 ms)")
+    elif r:
+        lines.append(f"rendered camera: {r['unavailable']}")
     if "throughput_planned" in result:
         r = result["throughput_planned"]
         lines.append(f"throughput: {r['tasks']} random tasks (planned) in {r['wall_time_s']:.1f} s "

@@ -302,7 +302,7 @@ def cmd_bench(args) -> int:
         raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
     result = run_bench(args.out, repeats=args.repeats, t_end=args.sim_time,
                        samples=args.samples, throughput_tasks=args.throughput_tasks,
-                       workers=args.workers)
+                       workers=args.workers, render_frames=args.render_frames)
     print(format_bench(result))
     print(f"wrote {args.out}")
     return 0
@@ -318,6 +318,8 @@ def add_bench_parser(sub) -> None:
     b.add_argument("--throughput-tasks", type=int, default=0,
                    help="also time `run` on a random suite of this many tasks (0: skip)")
     b.add_argument("--workers", type=int, default=2, help="workers for the throughput figure")
+    b.add_argument("--render-frames", type=int, default=60,
+                   help="frames for the rendered camera's render + detect figure (0: skip)")
     b.set_defaults(func=cmd_bench)
 
 

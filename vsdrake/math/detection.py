@@ -75,15 +75,19 @@ class DetectionParams:
     min_chroma : a pixel is a candidate when (max - min channel) / max channel exceeds this.
     min_cosine : a blob's colour direction must be within ``arccos`` of a palette direction.
     min_area_px : smallest blob (coverage sum, pixels) reported visible.
-    max_shape_error : largest ``sum |alpha - ellipse| / sum alpha`` of a visible blob (the
-        ellipse of the blob's own moments, evaluated with anti-aliased edges).
+    max_shape_error, shape_error_per_px : a visible blob's ``sum |alpha - ellipse| / sum
+        alpha`` (against the ellipse of its own moments, edges ramped over a pixel) must be
+        below ``max_shape_error + shape_error_per_px / sqrt(area)``: the renderer's
+        anti-aliasing leaves a residual of the order of the rim's share of the area. Rejects a
+        disc a quarter hidden or more; a smaller bite passes (and biases the centroid).
     min_brightness : darkest brightest-channel value (0..255) considered lit.
     """
 
     min_chroma: float = 0.04
     min_cosine: float = 0.97
     min_area_px: float = 12.0
-    max_shape_error: float = 0.08
+    max_shape_error: float = 0.06
+    shape_error_per_px: float = 0.8
     min_brightness: float = 16.0
 
 
@@ -237,6 +241,8 @@ def detect_discs(rgb: np.ndarray, colours: np.ndarray, params: DetectionParams |
         # coverage over the blob's box grown by one pixel (keeps the faint anti-aliased rim)
         grow = ndimage.binary_dilation(mask)
         alpha = _coverage(patch, E_hat[c], E_norm[c], params.min_brightness) * grow
+        if not alpha.any():
+            continue
         rows, cols = np.flatnonzero(alpha.any(axis=1)), np.flatnonzero(alpha.any(axis=0))
         touches = (ys.start + rows[0] == 0 or xs.start + cols[0] == 0
                    or ys.start + rows[-1] == H - 1 or xs.start + cols[-1] == W - 1)
@@ -272,7 +278,8 @@ def detect_discs(rgb: np.ndarray, colours: np.ndarray, params: DetectionParams |
                         [du @ alpha.T @ dv, av @ dv**2],
                     ]
                 ) / area + np.eye(2) / 12.0  # each pixel's own extent (a unit box)
-                if _shape_error(alpha, y0, x0, mean, cov) > params.max_shape_error:
+                limit = params.max_shape_error + params.shape_error_per_px / np.sqrt(area)
+                if _shape_error(alpha, y0, x0, mean, cov) > limit:
                     reason = "not an ellipse (occluded or cut)"
                 else:
                     centroids[c] = mean

@@ -32,16 +32,21 @@ class DiscDetector(LeafSystem):
         output_ports:
         - features
         - visible
+        - X_WC_image
 
     - ``color_image`` (abstract ``ImageRgba8U``): the rendered image.
     - ``X_WC`` (abstract ``RigidTransform``, optional): the camera pose, used only as the key
-      of a one-entry memo. The scene is static, so the image is a pure function of the pose;
-      with the key, a pose already detected is not rendered again (Drake recomputes the image
-      after every event otherwise: two or three renders per camera frame). Not state: the
-      outputs never depend on history.
+      of a one-entry memo (Drake recomputes the image after every event otherwise: two or
+      three renders per camera frame). Without ``period_s`` the key is the pose: the scene is
+      static, so the image is a pure function of the pose. With ``period_s`` the camera takes
+      one image per frame ``k = round(t / period_s)``: the first evaluation in a frame renders
+      and every later one in that frame (controller, loggers, monitor) sees the same image,
+      even if a discrete plant (the arm) has stepped in between.
     - ``features`` (2N): disc centroids in K's image coordinates ``[u1, v1, ...]`` (NaN where
       not visible).
     - ``visible`` (N): 1 for a disc found whole (see :func:`~vsdrake.math.detection.detect_discs`).
+    - ``X_WC_image`` (abstract ``RigidTransform``): the pose the current image was taken at
+      (for the ground truth of the same frame).
 
     Parameters
     ----------
@@ -51,6 +56,7 @@ class DiscDetector(LeafSystem):
         perspective-bias correction (:func:`~vsdrake.math.detection.correct_perspective_bias`).
     radius_O : disc radius on the board (same units as ``centres_O``).
     params : detection thresholds.
+    period_s : camera frame period [s], or None (see ``X_WC``).
 
     Attributes
     ----------
@@ -59,8 +65,9 @@ class DiscDetector(LeafSystem):
     """
 
     def __init__(self, colours, image_bounds, pixel_size, *, centres_O=None, radius_O=None,
-                 params: DetectionParams | None = None):
+                 params: DetectionParams | None = None, period_s: float | None = None):
         super().__init__()
+        self._period = None if period_s is None else float(period_s)
         self._colours = np.asarray(colours, dtype=float)
         self._bounds = np.asarray(image_bounds, dtype=float)
         self._pixel = float(pixel_size)
@@ -78,13 +85,16 @@ class DiscDetector(LeafSystem):
         self._detection = self.DeclareCacheEntry(
             "detection",
             ValueProducer(
-                allocate=AbstractValue.Make((np.zeros(2 * n), np.zeros(n))).Clone,
+                allocate=AbstractValue.Make(
+                    (np.zeros(2 * n), np.zeros(n), RigidTransform())).Clone,
                 calc=self._calc_detection,
             ),
             {self.all_sources_ticket()},
         )
         self.DeclareVectorOutputPort("features", 2 * n, self._calc_features)
         self.DeclareVectorOutputPort("visible", n, self._calc_visible)
+        self.DeclareAbstractOutputPort(
+            "X_WC_image", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose)
 
     @property
     def image_bounds(self) -> np.ndarray:
@@ -106,15 +116,18 @@ class DiscDetector(LeafSystem):
 
     def _calc_detection(self, context, value) -> None:
         key = None
-        if self._pose.HasValue(context):
-            key = self._pose.Eval(context).GetAsMatrix34().tobytes()
-            if key == self._memo_key:
-                value.set_value(self._memo)
-                return
+        if self._period is not None:
+            key = ("frame", int(round(context.get_time() / self._period)))
+        elif self._pose.HasValue(context):
+            key = ("pose", self._pose.Eval(context).GetAsMatrix34().tobytes())
+        if key is not None and key == self._memo_key:
+            value.set_value(self._memo)
+            return
+        X_WC = self._pose.Eval(context) if self._pose.HasValue(context) else RigidTransform()
         t0 = time.perf_counter()
         image = self._image.Eval(context)
         t1 = time.perf_counter()
-        result = self.detect(np.asarray(image.data))
+        result = (*self.detect(np.asarray(image.data)), RigidTransform(X_WC))
         self.frame_times_s.append((t1 - t0, time.perf_counter() - t1))
         self._memo_key, self._memo = key, result
         value.set_value(result)
@@ -124,3 +137,6 @@ class DiscDetector(LeafSystem):
 
     def _calc_visible(self, context, output) -> None:
         output.SetFromVector(self._detection.Eval(context)[1])
+
+    def _calc_pose(self, context, output) -> None:
+        output.set_value(self._detection.Eval(context)[2])
