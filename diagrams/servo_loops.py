@@ -14,10 +14,9 @@ or constant desired features (classical IBVS). The camera plant comes from a fac
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
-
-import functools
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder

@@ -42,8 +42,8 @@ def test_subpixel_centroids_of_seeded_discs():
     for _ in range(6):
         centres = [(60 + 80 * k + rng.uniform(-5, 5), 60 + rng.uniform(-5, 5)) for k in range(4)]
         radii = rng.uniform(5.0, 20.0, 4)
-        img = draw((120, 360), [(k, c, r) for k, (c, r) in enumerate(zip(centres, radii))],
-                   shade=rng.uniform(0.5, 1.0), ss=6)
+        discs = [(k, c, r) for k, (c, r) in enumerate(zip(centres, radii, strict=True))]
+        img = draw((120, 360), discs, shade=rng.uniform(0.5, 1.0), ss=6)
         found, visible, reasons = detect_discs(img, COLOURS)
         assert visible.all(), reasons
         errors.append(np.linalg.norm(found - np.array(centres), axis=1))

@@ -286,9 +286,20 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
             from vsdrake.plots.figure_sets import save_run_figures
 
             result["plot_files"] = [str(p) for p in save_run_figures(record, config.plots)]
+            recorder = loop.systems.get("frame_recorder")
+            if recorder is not None:
+                from vsdrake.plots.frame_sheet import save_contact_sheet
+
+                sheet_path = Path(config.plots) / f"{task.name}_{config.method}_frames.png"
+                sheet = save_contact_sheet(recorder.written, sheet_path,
+                                           title=f"{task.name}: rendered camera")
+                if sheet is not None:
+                    result["plot_files"].append(str(sheet))
         extra = getattr(loop, "extra_metrics", None)
         if callable(extra):
             result.update(extra(record))
+        if "frame_recorder" in loop.systems:
+            result["frame_files"] = len(loop.systems["frame_recorder"].written)
         return result
     except Exception as err:  # noqa: BLE001 - recorded, the other tasks still run
         log.warning("task %s failed: %s", task.name, err)
