@@ -168,3 +168,19 @@ def test_arm_closed_loop_with_the_rendered_camera():
     assert result["final_position_error_m"] <= 0.005 * distance
     assert result["final_rotation_error_deg"] <= 0.5
     assert result["detection_error_px_rms"] <= 0.15
+
+
+def test_cli_refuses_a_camera_without_pixel_size(tmp_path, capsys):
+    from vsdrake.app.cli import main
+    from vsdrake.tasks import save_tasks
+    from vsdrake.tasks.builtin import builtin_suite
+
+    save_tasks(builtin_suite("roll"), tmp_path / "roll.json")  # no pixel_size
+    code = main(["run", "--tasks", str(tmp_path / "roll.json"), "--camera", "rendered",
+                 "--out", str(tmp_path / "r.json"), "--workers", "0"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "task 'roll_090': camera.pixel_size is needed by --camera rendered" in err
+    code = main(["run", "--tasks", str(tmp_path / "roll.json"), "--save-frames", str(tmp_path),
+                 "--out", str(tmp_path / "r.json"), "--workers", "0"])
+    assert code == 2 and "--save-frames needs --camera rendered" in capsys.readouterr().err
