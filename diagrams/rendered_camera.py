@@ -43,7 +43,7 @@ from vsdrake.math.se3 import pose
 from vsdrake.systems.camera import CameraProjection
 from vsdrake.systems.detector import DiscDetector
 from vsdrake.systems.scene_pose import FramePoseFromTransform
-from vsdrake.tasks.scenario import Measurements, Scenario
+from vsdrake.tasks.scenario import Scenario
 
 __all__ = [
     "RENDERER",
@@ -230,10 +230,11 @@ def render_measurements(scenario: Scenario, spec: RenderedCameraSpec,
                 f"task {scenario.name!r}: {label} view: disc(s) {np.flatnonzero(~v).tolist()} "
                 "not visible whole in the rendered image")
         images[label] = f
-    m = scenario.measurements
-    meas = Measurements(m.K, images["initial"], images["desired"], images["auxiliary"],
-                        m.image_bounds)
-    return replace(scenario, measurements=meas)
+    meas = replace(scenario.measurements, p_initial=images["initial"],
+                   p_desired=images["desired"], p_auxiliary=images["auxiliary"])
+    # one render per still image: averaging frames would not reduce a detection error that is
+    # the same in every frame, so the stills carry the per-frame noise level
+    return replace(scenario, measurements=meas, still_noise_std=scenario.noise_std)
 
 
 _RENDER_CHECK: list = []

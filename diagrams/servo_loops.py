@@ -97,7 +97,7 @@ def plan_scenario(
     """Plan from what the scenario's camera sees (images, believed K): ``(plan, decomposition)``,
     timed for the controller's velocity bounds and distance guess."""
     meas = scenario.measurements
-    return plan_from_images(
+    plan, dec = plan_from_images(
         meas.K,
         meas.p_initial,
         meas.p_desired,
@@ -105,7 +105,11 @@ def plan_scenario(
         image_bounds=meas.image_bounds,
         policy=policy,
         limits=plan_limits_for(config, duration_s),
+        noise_std=scenario.still_noise_std,
+        pixel_size=meas.pixel_size,
     )
+    # under noise the path's last image misses the desired image: end exactly there
+    return plan.ending_at(meas.p_desired), dec
 
 
 def _add_frame_recorder(builder, camera, plant, reference, config, saving):
@@ -235,7 +239,8 @@ def build_classical_ibvs(
     config = config or ControllerConfig()
     meas = scenario.measurements
     # the homography only (no plan: classical IBVS must not depend on a feasible plan)
-    dec = decompose_with_auxiliary(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary)
+    dec = decompose_with_auxiliary(meas.K, meas.p_initial, meas.p_desired, meas.p_auxiliary,
+                                   noise_std=scenario.still_noise_std, pixel_size=meas.pixel_size)
     model = ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H)
     builder = DiagramBuilder()
     n2 = meas.p_desired.size
