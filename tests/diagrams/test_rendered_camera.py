@@ -16,9 +16,12 @@ from diagrams.target_geometry import add_target_geometry, board_layout
 from vsdrake.math.detection import detect_discs, disc_colours
 from vsdrake.math.projection import points_in_camera, project
 from vsdrake.math.se3 import invert_pose, pose
+from vsdrake.sim.simulate import RunOptions
 from vsdrake.tasks.model import CameraModel
 from vsdrake.tasks.suites import random_suite, square_target
 
+#: A 2 s settle window (default 8 s) under the detection noise: shorter closed-loop tests.
+QUICK = RunOptions(settle_window_s=2.0)
 K800 = np.array([[800.0, 0.0, 400.0], [0.0, 800.0, 400.0], [0.0, 0.0, 1.0]])
 B800 = np.array([[0.0, 800.0], [0.0, 800.0]])
 
@@ -145,7 +148,7 @@ def test_roll_180_closed_loop_with_the_rendered_camera(tmp_path):
     from vsdrake.tasks.builtin import builtin_suite
 
     suite = _with_pixel_size(builtin_suite("roll"), 1.25e-5)  # 800 x 800 px
-    result = run_task(suite, "roll_180", RunConfig(camera="rendered",
+    result = run_task(suite, "roll_180", RunConfig(camera="rendered", options=QUICK,
                                                    save_frames=str(tmp_path), frame_every=50))
     assert result["status"] == "converged", result.get("message")
     assert result["detection_error_px_rms"] <= 0.1
@@ -160,7 +163,7 @@ def test_arm_closed_loop_with_the_rendered_camera():
     # the arm suite's 1280 x 960 camera at half the resolution (same views, 4x fewer pixels)
     suite = _with_pixel_size(builtin_suite("arm"), 1.0, scale=0.5)
     task = suite.task("arm_lateral_shift")
-    result = run_task(suite, task, RunConfig(camera="rendered", plant="arm"))
+    result = run_task(suite, task, RunConfig(camera="rendered", plant="arm", options=QUICK))
     # detected images: the goal is reached to the detection's precision (0.5% of the
     # distance, 0.5 deg; the noise-free 1 mm / 0.1 deg of "converged" is finer than that)
     distance = np.linalg.norm(task.X_OC_desired[:3, 3] - suite.points_O.mean(axis=0))
