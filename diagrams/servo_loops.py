@@ -97,7 +97,7 @@ def plan_scenario(
     """Plan from what the scenario's camera sees (images, believed K): ``(plan, decomposition)``,
     timed for the controller's velocity bounds and distance guess."""
     meas = scenario.measurements
-    plan, dec = plan_from_images(
+    return plan_from_images(
         meas.K,
         meas.p_initial,
         meas.p_desired,
@@ -108,8 +108,6 @@ def plan_scenario(
         noise_std=scenario.still_noise_std,
         pixel_size=meas.pixel_size,
     )
-    # under noise the path's last image misses the desired image: end exactly there
-    return plan.ending_at(meas.p_desired), dec
 
 
 def _add_frame_recorder(builder, camera, plant, reference, config, saving):

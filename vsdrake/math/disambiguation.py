@@ -11,7 +11,10 @@ three-view fit of :mod:`vsdrake.math.refine` (``dof = 4N - 14`` residual degrees
   runner-up is returned in ``alternatives`` so that the planner can prefer a path feasible for
   both). The confidence is the residual ratio ``|r_runner| / |r_best|``.
 * **Consistency.** The views are refused (``ValueError``) only when the best fit's ``chi2``
-  exceeds the ``dof`` quantile at ``false_refusal`` (default :data:`FALSE_REFUSAL`, 1e-6).
+  exceeds the ``dof`` quantile at ``false_refusal`` (default :data:`FALSE_REFUSAL`, 1e-6);
+  for this test ``sigma`` is at least :data:`MODEL_FLOOR_REL` times the focal length (0.1 px
+  at f = 1000 px), so that small model errors (a few percent of focal-length error) do not
+  refuse exact images.
 * **Special motions** (Wald tests on the best fit, level :data:`MODEL_LEVEL`, using the
   Gauss-Newton covariance ``sigma^2 (J^T J)^{-1}``): *trivial* (``R_f = I, T_f = 0``, 6 dof),
   *pure rotation* (``T_f = 0``, 3 dof), *translation along the normal* (``tau ⟂ n = 0``, 2
@@ -46,6 +49,7 @@ __all__ = [
     "MODEL_LEVEL",
     "AUX_TRANSLATION_LEVEL",
     "NOISE_FLOOR_REL",
+    "MODEL_FLOOR_REL",
     "MAX_UNKNOWN_NOISE_REL",
     "JointChoice",
     "choose_solution",
@@ -58,6 +62,10 @@ MODEL_LEVEL = 1e-3  #: restricted models (trivial, pure rotation, ...) kept unle
 #: model is dropped for a free auxiliary rotation only when rejected at this level
 AUX_TRANSLATION_LEVEL = 1e-6
 NOISE_FLOOR_REL = 1e-12  #: noise floor relative to the focal length (round-off)
+#: floor of the noise for the model checks (refusal, pure-translation auxiliary view),
+#: relative to the focal length (0.1 px at f = 1000 px): small model errors such as a few
+#: percent of focal-length error make exact images slightly inconsistent
+MODEL_FLOOR_REL = 1e-4
 MAX_UNKNOWN_NOISE_REL = 5e-3  #: noise not given: refuse if the estimate exceeds this x focal
 _MOTION = np.s_[2:8]
 
@@ -131,86 +139,6 @@ def _fit(K, Kinv, p_obs, starts, sigma, free, stop):
     return fit, np.where(_admissible_fit(fit, Kinv), fit.cost, np.inf)
 
 
-def _full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr):
-    """(i, f) x (i, a) starting pairs of the full model (per (i, f) start, only the (i, a)
-    starts that fit nearly as well as its best one), and their (i, f) labels."""
-    pairs, starts = [], []
-    for k, (Rf, Tf, nf) in enumerate(f_cands):
-        for Ra, _, na in a_cands:
-            nn = nf if np.any(nf) else na
-            if np.any(nn):
-                pairs.append(k)
-                Ta = _aux_translation(Ra, nn, m_i, m_a)
-                starts.append((nn, Rf, Tf if np.any(nf) else np.zeros(3), Ra, Ta))
-    if not starts:
-        return [], []
-    x0 = [np.array(x) for x in zip(*starts, strict=True)]
-    r0 = rf.joint_residuals(K, p_obs, *x0, np.repeat(p_obs[0][None], len(starts), 0))
-    c0 = np.einsum("pi,pi->p", r0.reshape(len(starts), -1), r0.reshape(len(starts), -1))
-    cmin = {k: min(c0[j] for j in range(len(pairs)) if pairs[j] == k) for k in pairs}
-    keep = [j for j, k in enumerate(pairs)
-            if c0[j] <= max(10.0 * cmin[k], cmin[k] + 10.0 * thr * sigma**2)]  # fmt: skip
-    return [starts[j] for j in keep], [pairs[j] for j in keep]
-
-
-def _motion_for_normal(H: np.ndarray, n: np.ndarray):
-    """``(R, T)`` minimising ``|H - R - T n^T|_F`` for a given unit normal ``n``: ``R`` the
-    proper Procrustes rotation of ``H (I - n n^T)``, ``T = (H - R) n``."""
-    U, _, Vt = np.linalg.svd(H - np.outer(H @ n, n))
-    R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
-    return R, (H - R) @ n
-
-
-def _aux_translation(R_a: np.ndarray, n: np.ndarray, m_i: np.ndarray, m_a: np.ndarray):
-    """``T_a`` (3,) by linear least squares in the image, for given ``R_a`` and ``n``:
-    ``m_a x (R_a m_i + s_j T_a) = 0`` with ``s_j = n^T m_i,j`` (``d_i = 1``)."""
-    S = np.zeros((m_a.shape[0], 3, 3))  # [m_a]x
-    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -m_a[:, 2], m_a[:, 1], -m_a[:, 0]
-    S -= np.swapaxes(S, 1, 2)
-    A = (S * (m_i @ n)[:, None, None]).reshape(-1, 3)
-    b = -(S @ (m_i @ R_a.T)[:, :, None]).reshape(-1)
-    return np.linalg.solve(A.T @ A, A.T @ b)
-
-
-def _translation_starts(f_cands, H_f, H_a, m_i, m_a):
-    """Starts of the model with a purely translated auxiliary view (``R_a = I``): one per
-    (i, f) solution with a normal, and one from the auxiliary view alone
-    (:func:`_translation_normal`) with the (i, f) motion that best fits ``H_f`` for that
-    normal (:func:`_motion_for_normal`)."""
-    starts = []
-    for Rf, Tf, nf in f_cands:
-        if np.any(nf):
-            starts.append((nf, Rf, Tf, np.eye(3), _aux_translation(np.eye(3), nf, m_i, m_a)))
-    aux = _translation_normal(m_i, m_a)
-    if aux is not None:
-        starts.append((aux[0], *_motion_for_normal(H_f, aux[0]), np.eye(3), aux[1]))
-    return starts
-
-
-def _translation_normal(m_i: np.ndarray, m_a: np.ndarray):
-    """``(n, T_a)`` from a purely translated view alone (linear, in the image), or None.
-
-    ``m_a ∝ m_i + T s_j`` with ``s_j = n^T m_j`` (``d_i = 1``): ``T`` is the null vector of
-    the rows ``(m_i x m_a)^T`` (the epipole), each ``s_j`` the 1-D least-squares solution of
-    ``m_a (1 + T_z s) = m_i + T s`` (x and y rows), and ``n = u / |u|``, ``T_a = |u| T`` with
-    ``u`` the least-squares solution of ``u^T m_j = s_j``; ``T``'s sign makes ``s > 0``."""
-    c = m_i[:, [1, 2, 0]] * m_a[:, [2, 0, 1]] - m_i[:, [2, 0, 1]] * m_a[:, [1, 2, 0]]
-    T = np.linalg.eigh(c.T @ c)[1][:, 0]
-    a = m_a[:, :2] * T[2] - T[:2]
-    b = m_i[:, :2] - m_a[:, :2]
-    den = np.einsum("ij,ij->i", a, a)
-    if not np.all(den > 0.0):
-        return None
-    sj = np.einsum("ij,ij->i", a, b) / den
-    if np.all(sj < 0.0):
-        sj, T = -sj, -T
-    if not np.all(sj > 0.0):
-        return None
-    u = np.linalg.solve(m_i.T @ m_i, m_i.T @ sj)
-    nu = float(np.linalg.norm(u))
-    return (u / nu, nu * T) if nu > 0.0 else None
-
-
 def choose_solution(
     K: np.ndarray,
     p_obs: np.ndarray,
@@ -255,27 +183,30 @@ def choose_solution(
     floor = NOISE_FLOOR_REL * 0.5 * (abs(K[0, 0]) + abs(K[1, 1]))
     given = noise_std is not None
     sigma = max(float(noise_std), floor) if given else floor
+    s_model = max(sigma, MODEL_FLOOR_REL * 0.5 * (abs(K[0, 0]) + abs(K[1, 1])))
+    ratio2 = (s_model / sigma) ** 2
     unit, uname = (pixel_size, "px") if pixel_size else (1.0, "image units (K's)")
     dof_f, dof_t = 4 * N - 14, 4 * N - 11
     thr_t = chi2_ppf_upper(AUX_TRANSLATION_LEVEL, dof_t)
     free_t = np.ones(npar, bool)
     free_t[rf.IDX_THETA_A] = False
-    starts = _translation_starts(f_cands, H_f, H_a, m_i, m_a)
+    c_ok = thr_t * max(sigma, 1e3 * floor) ** 2  # a start this good needs no other
+    starts = rf.translation_starts(f_cands, H_f, H_a, m_i, m_a, K, p_obs, c_ok)
     labels = list(range(len(starts)))  # fits are told apart by their parameters
     model = None
     if starts:
-        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 1e4 * thr_t)
+        fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free_t, 4.0 * thr_t * ratio2)
         c = float(cost.min())
         if given or c <= thr_t * floor**2:
             if c <= thr_t * sigma**2:
                 model = (fit, cost, labels, dof_t, free_t)
         else:  # noise unknown: test against the noise the free model estimates
-            full = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar)
+            full = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2)
             if full is not None and c * dof_f <= thr_t * max(float(full[1].min()), 0.0):
                 model = (fit, cost, labels, dof_t, free_t)
     translated = model is not None
     if model is None:
-        model = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar)
+        model = _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2)
         if model is None:
             raise ValueError(
                 "the initial and desired views differ by a pure rotation and the auxiliary view "
@@ -285,7 +216,9 @@ def choose_solution(
             )
     fit, cost, labels, dof, free = model
     if not np.any(np.isfinite(cost)):
-        raise ValueError("no joint solution of the three views has positive depths in all views")
+        raise ValueError(
+            "the three views are inconsistent: no joint solution has positive depths in all views"
+        )
     best = int(np.argmin(cost))
     c_best = float(cost[best])
     if not given:
@@ -293,13 +226,13 @@ def choose_solution(
     S = sigma**2 * fit.cov[best]
     res_best = np.sqrt(c_best / (6 * N))
     thr_ref = chi2_ppf_upper(false_refusal, dof)
-    if given and c_best / sigma**2 > thr_ref:
+    if given and c_best / s_model**2 > thr_ref:
         raise ValueError(
             f"the three views are inconsistent beyond the image noise: RMS reprojection "
             f"residual {_fmt(res_best, unit)} {uname} of the best joint fit (chi-square "
-            f"{c_best / sigma**2:.3g} with {dof} dof > {thr_ref:.3g}, the false-refusal "
+            f"{c_best / s_model**2:.3g} with {dof} dof > {thr_ref:.3g}, the false-refusal "
             f"probability {false_refusal:g} "
-            f"quantile, for a noise std of {_fmt(sigma, unit)} {uname}); e.g. images of "
+            f"quantile, for a noise std of {_fmt(s_model, unit)} {uname}); e.g. images of "
             "another target, or points in a different order"
         )
     if not given and sigma > MAX_UNKNOWN_NOISE_REL * abs(K[0, 0]):
@@ -318,7 +251,8 @@ def choose_solution(
         thr = chi2_ppf_upper(MODEL_LEVEL, k)
         if w > 1e4 * thr:
             continue
-        g, j = _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a)
+        stop = c_best / sigma**2 + 100.0 * thr  # only whether the cost rises by < thr matters
+        g, j = _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a, stop)
         if j is None or (float(g.cost[j]) - c_best) > thr * sigma**2:
             continue
         if not aux_baseline or not translated:
@@ -346,9 +280,9 @@ def choose_solution(
     if _wald(B.T @ tau, Jw @ S @ Jw.T) <= chi2_ppf_upper(MODEL_LEVEL, 2):
         case = "along_normal"
 
-    def same(j):  # both fits are the same solution (within one standard deviation)
+    def same(j):  # the same solution: within one standard deviation, or within round-off
         d = np.concatenate([B.T @ fit.n[j], _log(R.T @ fit.R_f[j]), fit.T_f[j] - T])
-        return _wald(d, S[:8, :8]) < 1.0
+        return _wald(d, S[:8, :8]) < 1.0 or float(np.abs(d).max()) < 1e-7 * (1.0 + abs(T).max())
 
     order = sorted((j for j in range(len(labels)) if labels[j] != labels[best]),
                    key=lambda j: cost[j])  # fmt: skip
@@ -376,17 +310,17 @@ def choose_solution(
                        _normal_std_deg(S), aux_baseline, tuple(warns))  # fmt: skip
 
 
-def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar):
+def _full_model(K, Kinv, p_obs, f_cands, a_cands, H_a, sigma, npar, ratio2=1.0):
     """The model with a free auxiliary rotation: (fit, cost, labels, dof, free) or None."""
     dof = 4 * p_obs.shape[1] - 14
     thr = chi2_ppf_upper(FALSE_REFUSAL, dof)
     Kinv = np.linalg.inv(K)
     m_i, m_a = (p @ Kinv[:, :2].T + Kinv[:, 2] for p in (p_obs[0], p_obs[2]))
-    starts, labels = _full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr)
+    starts, labels = rf.full_starts(f_cands, a_cands, m_i, m_a, p_obs, K, sigma, thr)
     if not starts:
         return None
     free = np.ones(npar, bool)
-    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, 1e4 * thr)
+    fit, cost = _fit(K, Kinv, p_obs, starts, sigma, free, 4.0 * thr * ratio2)
     return fit, cost, labels, dof, free
 
 
@@ -413,7 +347,7 @@ def _log(R: np.ndarray) -> np.ndarray:
     return th * u / np.linalg.norm(u)
 
 
-def _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a):
+def _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a, stop):
     """Refit with ``T_f = 0`` (and ``R_f = I`` if trivial), from the best fit and, for a
     translated auxiliary view, from its normal alone: ``(fit, index of the best admissible
     start or None)``."""
@@ -423,10 +357,10 @@ def _restricted_fit(K, Kinv, p_obs, fit, best, case, sigma, free, H_f, m_i, m_a)
         free[rf.IDX_THETA_F] = False
     R0 = np.eye(3) if case == "trivial" else fit.R_f[best]
     starts = [(fit.n[best], R0, np.zeros(3), fit.R_a[best], fit.T_a[best])]
-    aux = _translation_normal(m_i, m_a) if not free[rf.IDX_THETA_A][0] else None
+    aux = rf.translation_normal(m_i, m_a) if not free[rf.IDX_THETA_A][0] else None
     if aux is not None:
-        R1 = np.eye(3) if case == "trivial" else _motion_for_normal(H_f, aux[0])[0]
+        R1 = np.eye(3) if case == "trivial" else rf.motion_for_normal(H_f, aux[0])[0]
         starts.append((aux[0], R1, np.zeros(3), np.eye(3), aux[1]))
-    g, cost = _fit(K, Kinv, p_obs, starts, sigma, free, np.inf)
+    g, cost = _fit(K, Kinv, p_obs, starts, sigma, free, stop)
     j = int(np.argmin(cost))
     return g, (j if np.isfinite(cost[j]) else None)
