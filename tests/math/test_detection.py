@@ -97,3 +97,10 @@ def test_bias_is_zero_fronto_parallel_and_corrected_under_perspective():
     fixed = correct_perspective_bias(biased, np.ones(4, bool), centres, 0.02)
     assert np.max(np.linalg.norm(fixed - true, axis=1)) < 1e-3
     np.testing.assert_allclose(fit_homography(centres, true), H / H[2, 2], atol=1e-8)
+
+
+def test_a_tinted_grey_surface_is_not_a_disc():
+    img = draw((80, 200), [(0, (40, 40), 10), (1, (90, 40), 10), (2, (140, 40), 10)])
+    img[60:80, 150:200] = (60, 60, 70)  # a dark blue-grey object (e.g. a robot link) in view
+    _, visible, reasons = detect_discs(img, COLOURS[:3])
+    assert visible.all(), reasons

@@ -81,6 +81,8 @@ class DetectionParams:
         anti-aliasing leaves a residual of the order of the rim's share of the area. Rejects a
         disc a quarter hidden or more; a smaller bite passes (and biases the centroid).
     min_brightness : darkest brightest-channel value (0..255) considered lit.
+    min_peak_coverage : a blob is a disc only if some pixel is at least this saturated with
+        its colour (coverage alpha); fainter tinted blobs are ignored, not counted.
     """
 
     min_chroma: float = 0.04
@@ -89,6 +91,7 @@ class DetectionParams:
     max_shape_error: float = 0.06
     shape_error_per_px: float = 0.8
     min_brightness: float = 16.0
+    min_peak_coverage: float = 0.8
 
 
 def pixel_camera(K, image_bounds, pixel_size):
@@ -241,8 +244,8 @@ def detect_discs(rgb: np.ndarray, colours: np.ndarray, params: DetectionParams |
         # coverage over the blob's box grown by one pixel (keeps the faint anti-aliased rim)
         grow = ndimage.binary_dilation(mask)
         alpha = _coverage(patch, E_hat[c], E_norm[c], params.min_brightness) * grow
-        if not alpha.any():
-            continue
+        if alpha.max() < params.min_peak_coverage:
+            continue  # a tinted surface (e.g. a grey-blue robot link), not a saturated disc
         rows, cols = np.flatnonzero(alpha.any(axis=1)), np.flatnonzero(alpha.any(axis=0))
         touches = (ys.start + rows[0] == 0 or xs.start + cols[0] == 0
                    or ys.start + rows[-1] == H - 1 or xs.start + cols[-1] == W - 1)
