@@ -76,6 +76,7 @@ class DiscDetector(LeafSystem):
         self._params = params or DetectionParams()
         self._memo_key = None
         self._memo = None
+        self._memo_time = -np.inf
         self.frame_times_s: list[tuple[float, float]] = []
         n = len(self._colours)
         self._image = self.DeclareAbstractInputPort(
@@ -120,6 +121,9 @@ class DiscDetector(LeafSystem):
             key = ("frame", int(round(context.get_time() / self._period)))
         elif self._pose.HasValue(context):
             key = ("pose", self._pose.Eval(context).GetAsMatrix34().tobytes())
+        if context.get_time() < self._memo_time:  # a new simulation: forget the old images
+            self._memo_key = None
+        self._memo_time = context.get_time()
         if key is not None and key == self._memo_key:
             value.set_value(self._memo)
             return
