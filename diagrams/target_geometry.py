@@ -37,7 +37,8 @@ class TargetBoard:
 
     Attributes
     ----------
-    disc_radius_m : disc radius [m]; default 0.1 x the smallest distance between two points.
+    disc_radius_m : disc radius [m]; default 0.15 x the smallest distance between two points
+        (0.1 x: as accurate statically, but the loop ended less precisely on far views).
     margin_m : board border beyond the outermost disc centres [m]; default 0.3 x that spacing.
     """
 
@@ -75,7 +76,7 @@ def board_layout(points_O: np.ndarray, board: TargetBoard | None = None):
     diff = P[:, None, :2] - P[None, :, :2]
     dist = np.linalg.norm(diff, axis=-1)[np.triu_indices(len(P), 1)]
     spacing = float(dist.min())
-    radius = board.disc_radius_m if board.disc_radius_m is not None else 0.1 * spacing
+    radius = board.disc_radius_m if board.disc_radius_m is not None else 0.15 * spacing
     margin = board.margin_m if board.margin_m is not None else 0.3 * spacing
     if 2.0 * radius >= spacing:
         raise ValueError(
