@@ -32,7 +32,7 @@ from vsdrake.app.options import (
     validate_numeric_options,
 )
 from vsdrake.app.paths import check_output_dir, check_output_file, task_output_path
-from vsdrake.app.runner import METHODS, PLANTS, RunConfig, plan_task
+from vsdrake.app.runner import CAMERAS, METHODS, PLANTS, RunConfig, plan_task
 from vsdrake.app.workers import LOG_FORMAT
 from vsdrake.jsonio import write_json
 from vsdrake.math.planning import DEFAULT_SAFETY_MARGIN, POLICIES
@@ -122,6 +122,9 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         save_logs=getattr(args, "save_logs", None),
         plots=getattr(args, "plots", None),
         meshcat=getattr(args, "meshcat", None),
+        camera=getattr(args, "camera", "pinhole"),
+        save_frames=getattr(args, "save_frames", None),
+        frame_every=getattr(args, "frame_every", 10),
     )
 
 
@@ -193,6 +196,15 @@ def cmd_run(args) -> int:
     _refuse_views_outside_image(args, suite)
     config = config_from_args(args, args.method)
     check_noise_px(suite, config)
+    if config.camera == "rendered":
+        from vsdrake.app.runner import check_rendered_camera
+
+        try:
+            check_rendered_camera(suite)
+        except RuntimeError as err:  # this machine cannot render
+            print(f"vsdrake run: error: {err}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+
     progress = Progress(quiet=args.quiet)
     workers = args.workers
     if workers is None:  # local processes by default: one per core, at most one per task
@@ -298,6 +310,15 @@ def add_run_parser(sub) -> None:
                         "(without --resume or --overwrite such a stream is refused)")
     r.add_argument("-q", "--quiet", action="store_true",
                    help="nothing per task: no progress, only the summary at the end")
+    cam = r.add_argument_group("camera")
+    cam.add_argument("--camera", choices=CAMERAS, default="pinhole",
+                     help="pinhole: exact projection; rendered: Drake RgbdSensor images and a "
+                          "disc detector (needs camera.pixel_size in the task file)")
+    cam.add_argument("--save-frames", default=None, metavar="DIR",
+                     help="write every --frame-every-th camera frame as a PNG with the detected "
+                          "(+), exact (x) and reference (square) points (--camera rendered)")
+    cam.add_argument("--frame-every", type=int, default=10, metavar="K",
+                     help="frame interval of --save-frames (default 10)")
     add_controller_arguments(r)
     add_settle_arguments(r)
     r.set_defaults(func=cmd_run)

@@ -99,6 +99,7 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--settle-time": NON_NEGATIVE,
     "--max-time": POSITIVE,
     "--workers": COUNT,
+    "--frame-every": Bound(lo=1.0, integer=True),
     "--settle-window": POSITIVE,
     "--settle-sigma": POSITIVE,
     "--converged-position-m": POSITIVE,
@@ -122,6 +123,7 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--repeats": Bound(lo=1.0, integer=True),
     "--sim-time": POSITIVE,
     "--throughput-tasks": COUNT,
+    "--render-frames": COUNT,
 }
 
 

@@ -19,11 +19,12 @@ from vsdrake.sim.simulate import RunOptions
 from vsdrake.tasks import Task, TaskSuite
 
 __all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "task_noise_std", "believed_K",
-           "controller_for", "METHODS", "PLANTS"]
+           "controller_for", "METHODS", "PLANTS", "CAMERAS"]
 
 log = logging.getLogger(__name__)
 METHODS = ("planned", "classical")
 PLANTS = ("free", "arm")
+CAMERAS = ("pinhole", "rendered")
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,10 @@ class RunConfig:
     meshcat : HTML file for a 3D replay of each run (Drake ``Meshcat``, see
         :mod:`diagrams.replay`; None: no replay), one file per task: the task name is
         inserted before the suffix, or replaces ``{name}`` (:func:`replay_path`).
+    camera : ``"pinhole"`` (exact projection) or ``"rendered"`` (Drake ``RgbdSensor`` and the
+        disc detector, :mod:`diagrams.rendered_camera`; needs ``camera.pixel_size``).
+    save_frames : directory for every ``frame_every``-th annotated camera frame (rendered
+        camera only; None: none). frame_every : that k.
     """
 
     method: str = "planned"
@@ -74,6 +79,9 @@ class RunConfig:
     save_logs: str | None = None
     plots: str | None = None
     meshcat: str | None = None
+    camera: str = "pinhole"
+    save_frames: str | None = None
+    frame_every: int = 10
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -97,6 +105,12 @@ class RunConfig:
             raise ValueError(f"still_frames must be an integer >= 1, got {self.still_frames!r}")
         if not -0.5 < self.focal_error < 0.5:
             raise ValueError(f"focal_error must be in (-0.5, 0.5), got {self.focal_error}")
+        if self.camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
+        if self.save_frames and self.camera != "rendered":
+            raise ValueError("--save-frames needs --camera rendered")
+        if int(self.frame_every) < 1:
+            raise ValueError(f"--frame-every must be >= 1, got {self.frame_every}")
 
 
 def _believed_K(K: np.ndarray, focal_error: float, pp_error=(0.0, 0.0)) -> np.ndarray | None:
@@ -138,10 +152,21 @@ def task_noise_std(suite: TaskSuite, task: Task, config: RunConfig) -> float:
     return float(camera.noise_std)
 
 
+#: Image noise the planner and controller assume for the rendered camera's detected features
+#: when no noise level is given [px] (measured detection errors: 0.03-0.1 px RMS per point).
+RENDERED_NOISE_PX = 0.1
+
+
 def controller_for(suite: TaskSuite, task: Task, config: RunConfig) -> ControllerConfig:
     """The controller settings of ``task``: ``config.controller`` with the task's noise level
-    (what the controller assumes; 0 for exact images)."""
-    return replace(config.controller, noise_std=task_noise_std(suite, task, config))
+    (what the controller assumes; 0 for exact images). With the rendered camera the images are
+    never exact: a level given (``--noise``, ``--noise-px``, the camera's ``noise_px``) is the
+    detection noise assumed, else :data:`RENDERED_NOISE_PX` pixels."""
+    noise = task_noise_std(suite, task, config)
+    pixel_size = suite.camera_for(task).pixel_size
+    if config.camera == "rendered" and noise == 0.0 and pixel_size is not None:
+        noise = RENDERED_NOISE_PX * pixel_size
+    return replace(config.controller, noise_std=noise)
 
 
 def replay_path(template: str | Path, task_name: str) -> Path:
@@ -205,7 +230,9 @@ def plant_setup(suite: TaskSuite, task: Task, config: RunConfig, meshcat=None):
     return arm_task_setup(task, meshcat=meshcat, path_O=path)
 
 
-def _build(suite: TaskSuite, task: Task, config: RunConfig, factory, X_WO):
+def _build(suite: TaskSuite, task: Task, config: RunConfig, factory, X_WO, wrap=None):
+    """The closed loop of one task on the plant ``factory`` (None: the free-flying camera);
+    ``wrap`` (e.g. a replay's ``wrap``) is applied to the plant factory last."""
     from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
     from vsdrake.tasks.scenario import scenario_from_task
 
@@ -220,7 +247,13 @@ def _build(suite: TaskSuite, task: Task, config: RunConfig, factory, X_WO):
         desired_image=config.desired_image,
         still_frames=config.still_frames,
     )
-    kw = {} if factory is None else {"camera_plant_factory": factory}
+    kw = {}
+    if config.camera == "rendered":
+        sc, factory, kw = _rendered_setup(suite, task, config, sc, factory)
+    if wrap is not None:
+        factory = wrap(factory)
+    if factory is not None:
+        kw["camera_plant_factory"] = factory
     if config.method == "planned":
         return build_planned_ibvs(
             sc, controller, duration_s=config.duration_s, policy=config.policy,
@@ -236,9 +269,60 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
     animated along the real path and, with the arm, the arm drawn by ``MeshcatVisualizer``.
     """
     factory, X_WO = plant_setup(suite, task, config, None if replay is None else replay.meshcat)
-    if replay is not None:
-        factory = replay.wrap(factory)
-    return _build(suite, task, config, factory, X_WO)
+    return _build(suite, task, config, factory, X_WO, None if replay is None else replay.wrap)
+
+
+def check_rendered_camera(suite: TaskSuite) -> None:
+    """Before a run with ``--camera rendered``: every task's camera has a ``pixel_size`` and a
+    whole number of pixels (ValueError naming the task), and this machine can render
+    (:class:`diagrams.rendered_camera.RenderUnavailableError`, checked once)."""
+    from diagrams.rendered_camera import check_rendering
+    from vsdrake.math.detection import pixel_camera
+
+    for task in suite.tasks:
+        camera = suite.camera_for(task)
+        if camera.pixel_size is None:
+            raise ValueError(
+                f"task {task.name!r}: camera.pixel_size is needed by --camera rendered (K's "
+                "image units per pixel: 1 when K is in pixels, 1e-5 for 10 um pixels)")
+        try:
+            pixel_camera(camera.K, camera.image_bounds, camera.pixel_size)
+        except ValueError as err:
+            raise ValueError(f"task {task.name!r}: {err}") from None
+    check_rendering()
+
+
+def frames_directory(config: RunConfig, task_name: str) -> str | None:
+    """Where a task's annotated frames go: ``--save-frames DIR`` (or, with ``--plots`` and the
+    rendered camera, ``PLOTS/frames``), in a per-task sub-directory."""
+    root = config.save_frames
+    if root is None and config.plots and config.camera == "rendered":
+        root = str(Path(config.plots) / "frames")
+    return None if root is None else str(Path(root) / f"{task_name}_{config.method}")
+
+
+def _rendered_setup(suite, task, config, sc, factory):
+    """Teach by showing with the rendered camera: the three planning images rendered and
+    detected; the camera factory (on the arm: the sensor in the arm's SceneGraph)."""
+    import functools
+
+    from diagrams.rendered_camera import (
+        RenderedCameraSpec,
+        render_measurements,
+        rendered_camera_factory,
+    )
+    from vsdrake.systems.frame_recorder import FrameSaving
+
+    spec = RenderedCameraSpec.from_scenario(sc, suite.camera_for(task).pixel_size)
+    sc = render_measurements(sc, spec, task.auxiliary_offset_C)
+    on_arm = config.plant == "arm"
+    if on_arm:
+        factory = functools.partial(factory, render=spec)
+    kw = {"camera_factory": rendered_camera_factory(spec, with_scene=not on_arm)}
+    frames = frames_directory(config, task.name)
+    if frames is not None:
+        kw["save_frames"] = FrameSaving(frames, config.frame_every, "frame")
+    return sc, factory, kw
 
 
 def _error_result(task: Task, config: RunConfig, err: BaseException, wall: float) -> dict:
@@ -283,8 +367,8 @@ def _simulate(suite: TaskSuite, task: Task, config: RunConfig):
     factory, X_WO = plant_setup(suite, task, config, replay.meshcat)
     built = []
 
-    def build(wrapped_factory):
-        built.append(_build(suite, task, config, wrapped_factory, X_WO))
+    def build(_wrapped_factory):  # wrapped in _build, after the rendered camera's setup
+        built.append(_build(suite, task, config, factory, X_WO, replay.wrap))
         return built[-1]
 
     record, _ = simulate_with_replay(build, config.options, None, factory, replay=replay,
@@ -292,9 +376,11 @@ def _simulate(suite: TaskSuite, task: Task, config: RunConfig):
     return built[-1], record, replay
 
 
-def _write_outputs(task: Task, config: RunConfig, record, replay, result: dict) -> None:
-    """Save the log, figures and replay the config asks for; a failure is recorded in
-    ``result["output_errors"]`` and the others are still written."""
+def _write_outputs(task: Task, config: RunConfig, record, replay, result: dict,
+                   frames: tuple = ()) -> None:
+    """Save the log, figures (with a contact sheet of the saved camera ``frames``) and replay
+    the config asks for; a failure is recorded in ``result["output_errors"]`` and the others
+    are still written."""
     from vsdrake.app.paths import task_output_path
     from vsdrake.sim.record import save_record
 
@@ -310,6 +396,14 @@ def _write_outputs(task: Task, config: RunConfig, record, replay, result: dict) 
 
         task_output_path(config.plots, f"{task.name}_{config.method}.png")  # names them so
         result["plot_files"] = [str(p) for p in save_run_figures(record, config.plots)]
+        if frames:
+            from vsdrake.plots.frame_sheet import save_contact_sheet
+
+            sheet = save_contact_sheet(
+                frames, task_output_path(config.plots, f"{task.name}_{config.method}_frames.png"),
+                title=f"{task.name}: rendered camera")
+            if sheet is not None:
+                result["plot_files"].append(str(sheet))
 
     errors = []
     for what, wanted, write in (("replay", replay is not None, save_replay),
@@ -346,7 +440,11 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
         log.warning("task %s failed: %s", task.name, err)
         return _error_result(task, config, err, time.perf_counter() - wall0)
     result["wall_time_s"] = time.perf_counter() - wall0
-    _write_outputs(task, config, record, replay, result)
+    recorder = loop.systems.get("frame_recorder")
+    frames = tuple(recorder.written) if recorder is not None else ()
+    if recorder is not None:
+        result["frame_files"] = len(frames)
+    _write_outputs(task, config, record, replay, result, frames)
     return result
 
 
