@@ -1,12 +1,13 @@
-"""``vsdrake report`` and ``vsdrake bench``: parsers and commands (registered in
-:data:`vsdrake.app.cli.SUBCOMMANDS`)."""
+"""``vsdrake tasks``, ``vsdrake report`` and ``vsdrake bench``: parsers and commands
+(registered in :data:`vsdrake.app.cli.SUBCOMMANDS`)."""
 
 from __future__ import annotations
 
 from vsdrake.app.options import EXIT_OK
 from vsdrake.app.paths import check_output_dir, check_output_file
 
-__all__ = ["add_report_parser", "add_bench_parser", "cmd_report", "cmd_bench"]
+__all__ = ["add_tasks_parser", "add_report_parser", "add_bench_parser", "cmd_tasks", "cmd_report",
+           "cmd_bench"]
 
 
 def cmd_report(args) -> int:
@@ -74,3 +75,78 @@ def add_bench_parser(sub) -> None:
     b.add_argument("--render-frames", type=int, default=60,
                    help="frames for the rendered camera's render + detect figure (0: skip)")
     b.set_defaults(func=cmd_bench)
+
+
+def cmd_tasks(args) -> int:
+    from vsdrake.tasks import save_tasks
+    from vsdrake.tasks.builtin import builtin_suite
+    from vsdrake.tasks.suites import random_suite
+
+    check_output_file(args.out, "--out")
+    if args.kind == "random":
+        from dataclasses import replace as _replace
+
+        from vsdrake.tasks.suites import DEFAULT_CAMERA, PAPER_CAMERA
+
+        camera = PAPER_CAMERA if args.camera == "paper" else DEFAULT_CAMERA
+        if args.pixel_size is not None or args.camera_noise_px:
+            camera = _replace(camera, pixel_size=args.pixel_size,
+                              noise_px=args.camera_noise_px)  # validated by CameraModel
+        suite = random_suite(args.n, args.seed, camera=camera,
+                             distance_m=(args.distance_min, args.distance_max),
+                             cone_deg=args.cone_deg, roll_deg=args.roll_deg,
+                             tilt_deg=args.tilt_deg, margin_fraction=args.margin,
+                             max_tries=args.max_tries, tilt_min_deg=args.tilt_min_deg)
+    else:
+        suite = builtin_suite(args.name)
+    path = save_tasks(suite, args.out)
+    print(f"wrote {len(suite)} task(s) to {path}")
+    return 0
+
+
+def add_tasks_parser(sub) -> None:
+    """``vsdrake tasks random|builtin``."""
+    from vsdrake.tasks.builtin import BUILTIN_SUITES
+
+    t = sub.add_parser("tasks", help="write a task file: random or built-in suite")
+    kinds = t.add_subparsers(dest="kind", required=True)
+    rnd = kinds.add_parser(
+        "random", help="seeded random positioning tasks",
+        description="N random tasks; initial and desired views drawn independently: distance "
+        "to the target centroid ~ U(min, max), viewing direction uniform on the cap of "
+        "--cone-deg about the target normal, roll about the optical axis ~ U(-r, r), tilt of "
+        "the optical axis off the centroid ~ U(0, --tilt-deg). Views with a point behind the "
+        "camera or within --margin of the image border are redrawn. Same arguments, same "
+        "file (see vsdrake.tasks.suites.random_suite).")
+    rnd.add_argument("--n", type=int, required=True, help="number of tasks")
+    rnd.add_argument("--seed", type=int, default=0, help="random seed")
+    rnd.add_argument("--out", required=True, help="task file to write (.json, .yaml)")
+    rnd.add_argument("--distance-min", type=float, default=0.5, help="[m] (default 0.5)")
+    rnd.add_argument("--distance-max", type=float, default=3.0, help="[m] (default 3.0)")
+    rnd.add_argument("--cone-deg", type=float, default=60.0,
+                     help="half-angle of the viewing cone about the target normal [deg]")
+    rnd.add_argument("--roll-deg", type=float, default=180.0,
+                     help="roll about the optical axis up to +-this [deg] (<= 180)")
+    rnd.add_argument("--tilt-deg", type=float, default=10.0,
+                     help="largest angle of the target centroid off the optical axis [deg]")
+    rnd.add_argument("--tilt-min-deg", type=float, default=0.0,
+                     help="smallest tilt of the target centroid off the optical axis [deg] "
+                          "(e.g. 10 with --tilt-deg 22: target near the border of the view)")
+    rnd.add_argument("--margin", type=float, default=0.02,
+                     help="reject views with a point within this fraction of the image size "
+                          "of the border")
+    rnd.add_argument("--max-tries", type=int, default=1000, help="draws per view before failing")
+    rnd.add_argument("--camera", choices=("default", "pixel", "paper"), default="default",
+                     help="default/pixel: 1280 x 960 px, f = 800 px; paper: the paper's camera "
+                          "(f = 10 mm, 10 mm sensor, K in metres)")
+    rnd.add_argument("--pixel-size", type=float, default=None,
+                     help="camera.pixel_size: one pixel in K's image units (1e-5 for a 10 um "
+                          "pixel with --camera paper; 1 with K in pixels)")
+    rnd.add_argument("--camera-noise-px", type=float, default=0.0,
+                     help="camera.noise_px: the camera's image noise std [px] (needs "
+                          "--pixel-size)")
+    rnd.set_defaults(func=cmd_tasks)
+    blt = kinds.add_parser("builtin", help="a shipped suite: " + ", ".join(BUILTIN_SUITES))
+    blt.add_argument("name", choices=BUILTIN_SUITES)
+    blt.add_argument("--out", required=True, help="task file to write (.json, .yaml)")
+    blt.set_defaults(func=cmd_tasks)

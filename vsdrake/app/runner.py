@@ -8,165 +8,26 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from vsdrake.app.config import CAMERAS, METHODS, PLANTS, RunConfig, with_overrides
+from vsdrake.app.task_setup import (
+    believed_K,
+    check_rendered_camera,
+    controller_for,
+    rendered_setup,
+    task_noise_std,
+)
 from vsdrake.filenames import check_name
-from vsdrake.math.servo import ControllerConfig
-from vsdrake.sim.simulate import RunOptions
 from vsdrake.tasks import Task, TaskSuite
 
 __all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "task_noise_std", "believed_K",
-           "controller_for", "METHODS", "PLANTS", "CAMERAS"]
+           "controller_for", "with_overrides", "check_rendered_camera", "METHODS", "PLANTS",
+           "CAMERAS"]
 
 log = logging.getLogger(__name__)
-METHODS = ("planned", "classical")
-PLANTS = ("free", "arm")
-CAMERAS = ("pinhole", "rendered")
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """Everything that defines a run besides the task.
-
-    Attributes
-    ----------
-    method : ``"planned"`` or ``"classical"``.
-    controller : controller settings (rate, gains, bounds, depth mode, ``d^_i`` guess).
-    options : simulation options (settling time, field-of-view policy, integrator).
-    plant : ``"free"`` (free-flying camera) or ``"arm"`` (camera on a 6-joint arm).
-    noise_std : image noise std in K's image units (None: from ``noise_px``, else the
-        camera's ``noise_px``, else 0; see :func:`task_noise_std`); seed : its seed.
-    noise_px : image noise std in pixels (needs the camera's ``pixel_size``; None: unused).
-    focal_error : relative error of the believed focal lengths (calibration error).
-    principal_point_error : ``(du, dv)`` offset of the believed principal point, in K's image
-        units (calibration error).
-    desired_image : ``"exact"`` (the true camera's noise-free image at the goal) or
-        ``"measured"`` (a noisy still image); still_frames : the still images (taken at rest
-        before the motion) are the mean of this many frames (default 25: 1 s at 25 Hz; see
-        :func:`~vsdrake.tasks.scenario.scenario_from_task`).
-    duration_s : fixes the plan duration (None: from the velocity bounds).
-    policy : plan candidate choice (:data:`vsdrake.math.planning.POLICIES`).
-    safety_margin : image margin (fraction of the half-size) below which the optimised path
-        is planned (None: the planner's default).
-    save_logs : directory for the ``.npz`` records (None: not saved).
-    plots : directory for figures (None: none).
-    meshcat : HTML file for a 3D replay of each run (Drake ``Meshcat``, see
-        :mod:`diagrams.replay`; None: no replay), one file per task: the task name is
-        inserted before the suffix, or replaces ``{name}`` (:func:`replay_path`).
-    camera : ``"pinhole"`` (exact projection) or ``"rendered"`` (Drake ``RgbdSensor`` and the
-        disc detector, :mod:`diagrams.rendered_camera`; needs ``camera.pixel_size``).
-    save_frames : directory for every ``frame_every``-th annotated camera frame (rendered
-        camera only; None: none). frame_every : that k.
-    """
-
-    method: str = "planned"
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
-    options: RunOptions = field(default_factory=RunOptions)
-    plant: str = "free"
-    noise_std: float | None = None
-    seed: int = 0
-    focal_error: float = 0.0
-    noise_px: float | None = None
-    principal_point_error: tuple[float, float] = (0.0, 0.0)
-    desired_image: str = "exact"
-    still_frames: int = 25
-    duration_s: float | None = None
-    policy: str = "margin"
-    safety_margin: float | None = None
-    save_logs: str | None = None
-    plots: str | None = None
-    meshcat: str | None = None
-    camera: str = "pinhole"
-    save_frames: str | None = None
-    frame_every: int = 10
-
-    def __post_init__(self):
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
-        if self.plant not in PLANTS:
-            raise ValueError(f"plant must be one of {PLANTS}, got {self.plant!r}")
-        for key in ("noise_std", "noise_px"):
-            value = getattr(self, key)
-            if value is not None and (not np.isfinite(value) or value < 0.0):
-                raise ValueError(f"{key} must be >= 0, got {value}")
-        if self.noise_std is not None and self.noise_px is not None:
-            raise ValueError("give the image noise either in K's units or in pixels, not both")
-        pp = tuple(float(x) for x in self.principal_point_error)
-        if len(pp) != 2 or not np.all(np.isfinite(pp)):
-            raise ValueError(f"principal_point_error must be two numbers, got {pp}")
-        object.__setattr__(self, "principal_point_error", pp)
-        if self.desired_image not in ("exact", "measured"):
-            raise ValueError(f"desired_image must be 'exact' or 'measured', got "
-                             f"{self.desired_image!r}")
-        if not (isinstance(self.still_frames, int) and self.still_frames >= 1):
-            raise ValueError(f"still_frames must be an integer >= 1, got {self.still_frames!r}")
-        if not -0.5 < self.focal_error < 0.5:
-            raise ValueError(f"focal_error must be in (-0.5, 0.5), got {self.focal_error}")
-        if self.camera not in CAMERAS:
-            raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
-        if self.save_frames and self.camera != "rendered":
-            raise ValueError("--save-frames needs --camera rendered")
-        if int(self.frame_every) < 1:
-            raise ValueError(f"--frame-every must be >= 1, got {self.frame_every}")
-
-
-def _believed_K(K: np.ndarray, focal_error: float, pp_error=(0.0, 0.0)) -> np.ndarray | None:
-    if focal_error == 0.0 and not any(pp_error):
-        return None
-    K = np.array(K, dtype=float)
-    K[0, 0] *= 1.0 + focal_error
-    K[1, 1] *= 1.0 + focal_error
-    K[0, 2] += pp_error[0]
-    K[1, 2] += pp_error[1]
-    return K
-
-
-def believed_K(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray | None:
-    """The intrinsics the planner and controller believe for ``task`` (None: the true ones):
-    the camera's K with ``config.focal_error`` and ``config.principal_point_error``."""
-    return _believed_K(suite.camera_for(task).K, config.focal_error,
-                       config.principal_point_error)
-
-
-def task_noise_std(suite: TaskSuite, task: Task, config: RunConfig) -> float:
-    """The image noise std of ``task`` in K's image units.
-
-    ``config.noise_std`` if given (not None; 0 means exact images); else
-    ``config.noise_px`` times the camera's ``pixel_size`` (``ValueError`` naming the task if
-    the camera has none); else the camera's own ``noise_px`` (``camera.noise_std``, 0 if none).
-    """
-    camera = suite.camera_for(task)
-    if config.noise_std is not None:
-        return float(config.noise_std)
-    if config.noise_px is not None:
-        if camera.pixel_size is None:
-            raise ValueError(
-                f"task {task.name!r}: --noise-px needs the camera's pixel_size (the size of "
-                "one pixel in K's image units) in the task file; give --noise in K's units "
-                "instead"
-            )
-        return float(config.noise_px) * camera.pixel_size
-    return float(camera.noise_std)
-
-
-#: Image noise the planner and controller assume for the rendered camera's detected features
-#: when no noise level is given [px] (measured detection errors: 0.03-0.1 px RMS per point).
-RENDERED_NOISE_PX = 0.1
-
-
-def controller_for(suite: TaskSuite, task: Task, config: RunConfig) -> ControllerConfig:
-    """The controller settings of ``task``: ``config.controller`` with the task's noise level
-    (what the controller assumes; 0 for exact images). With the rendered camera the images are
-    never exact: a level given (``--noise``, ``--noise-px``, the camera's ``noise_px``) is the
-    detection noise assumed, else :data:`RENDERED_NOISE_PX` pixels."""
-    noise = task_noise_std(suite, task, config)
-    pixel_size = suite.camera_for(task).pixel_size
-    if config.camera == "rendered" and noise == 0.0 and pixel_size is not None:
-        noise = RENDERED_NOISE_PX * pixel_size
-    return replace(config.controller, noise_std=noise)
 
 
 def replay_path(template: str | Path, task_name: str) -> Path:
@@ -249,7 +110,7 @@ def _build(suite: TaskSuite, task: Task, config: RunConfig, factory, X_WO, wrap=
     )
     kw = {}
     if config.camera == "rendered":
-        sc, factory, kw = _rendered_setup(suite, task, config, sc, factory)
+        sc, factory, kw = rendered_setup(suite, task, config, sc, factory)
     if wrap is not None:
         factory = wrap(factory)
     if factory is not None:
@@ -270,59 +131,6 @@ def build_loop(suite: TaskSuite, task: Task, config: RunConfig, replay=None):
     """
     factory, X_WO = plant_setup(suite, task, config, None if replay is None else replay.meshcat)
     return _build(suite, task, config, factory, X_WO, None if replay is None else replay.wrap)
-
-
-def check_rendered_camera(suite: TaskSuite) -> None:
-    """Before a run with ``--camera rendered``: every task's camera has a ``pixel_size`` and a
-    whole number of pixels (ValueError naming the task), and this machine can render
-    (:class:`diagrams.rendered_camera.RenderUnavailableError`, checked once)."""
-    from diagrams.rendered_camera import check_rendering
-    from vsdrake.math.detection import pixel_camera
-
-    for task in suite.tasks:
-        camera = suite.camera_for(task)
-        if camera.pixel_size is None:
-            raise ValueError(
-                f"task {task.name!r}: camera.pixel_size is needed by --camera rendered (K's "
-                "image units per pixel: 1 when K is in pixels, 1e-5 for 10 um pixels)")
-        try:
-            pixel_camera(camera.K, camera.image_bounds, camera.pixel_size)
-        except ValueError as err:
-            raise ValueError(f"task {task.name!r}: {err}") from None
-    check_rendering()
-
-
-def frames_directory(config: RunConfig, task_name: str) -> str | None:
-    """Where a task's annotated frames go: ``--save-frames DIR`` (or, with ``--plots`` and the
-    rendered camera, ``PLOTS/frames``), in a per-task sub-directory."""
-    root = config.save_frames
-    if root is None and config.plots and config.camera == "rendered":
-        root = str(Path(config.plots) / "frames")
-    return None if root is None else str(Path(root) / f"{task_name}_{config.method}")
-
-
-def _rendered_setup(suite, task, config, sc, factory):
-    """Teach by showing with the rendered camera: the three planning images rendered and
-    detected; the camera factory (on the arm: the sensor in the arm's SceneGraph)."""
-    import functools
-
-    from diagrams.rendered_camera import (
-        RenderedCameraSpec,
-        render_measurements,
-        rendered_camera_factory,
-    )
-    from vsdrake.systems.frame_recorder import FrameSaving
-
-    spec = RenderedCameraSpec.from_scenario(sc, suite.camera_for(task).pixel_size)
-    sc = render_measurements(sc, spec, task.auxiliary_offset_C)
-    on_arm = config.plant == "arm"
-    if on_arm:
-        factory = functools.partial(factory, render=spec)
-    kw = {"camera_factory": rendered_camera_factory(spec, with_scene=not on_arm)}
-    frames = frames_directory(config, task.name)
-    if frames is not None:
-        kw["save_frames"] = FrameSaving(frames, config.frame_every, "frame")
-    return sc, factory, kw
 
 
 def _error_result(task: Task, config: RunConfig, err: BaseException, wall: float) -> dict:
@@ -496,15 +304,3 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
             for c in plan.candidates
         ],
     }
-
-
-def with_overrides(config: RunConfig, **kw) -> RunConfig:
-    """A copy of ``config`` with fields (or ``controller``/``options`` fields) replaced."""
-    ctrl = {k: kw.pop(k) for k in list(kw) if k in ControllerConfig.__dataclass_fields__}
-    opts = {k: kw.pop(k) for k in list(kw) if k in RunOptions.__dataclass_fields__}
-    return replace(
-        config,
-        controller=replace(config.controller, **ctrl),
-        options=replace(config.options, **opts),
-        **kw,
-    )
