@@ -38,7 +38,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from diagrams.target_geometry import TargetBoard, add_target_geometry, board_layout
-from vsdrake.math.detection import disc_colours, pixel_camera
+from vsdrake.math.detection import detect_discs_and_radii, disc_colours, pixel_camera
 from vsdrake.math.se3 import pose
 from vsdrake.systems.camera import CameraProjection
 from vsdrake.systems.detector import DiscDetector
@@ -222,16 +222,21 @@ def render_measurements(scenario: Scenario, spec: RenderedCameraSpec,
     X_aux = scenario.X_WC_initial @ pose(np.eye(3), np.asarray(auxiliary_offset_C, float))
     views = {"initial": scenario.X_WC_initial, "desired": scenario.X_WC_desired,
              "auxiliary": X_aux}
-    images = {}
-    for (label, _), (f, v, _) in zip(views.items(), render_and_detect(spec, views.values()),
-                                     strict=True):
+    images, pictures = {}, {}
+    colours = disc_colours(len(spec.points_O))
+    for (label, _), (f, v, picture) in zip(views.items(), render_and_detect(spec, views.values()),
+                                           strict=True):
+        pictures[label] = picture
         if not np.all(v):
             raise ValueError(
                 f"task {scenario.name!r}: {label} view: disc(s) {np.flatnonzero(~v).tolist()} "
                 "not visible whole in the rendered image")
         images[label] = f
+    radius_px = max(float(np.nanmax(detect_discs_and_radii(pictures[label], colours)[3]))
+                    for label in ("initial", "desired"))
     meas = replace(scenario.measurements, p_initial=images["initial"],
-                   p_desired=images["desired"], p_auxiliary=images["auxiliary"])
+                   p_desired=images["desired"], p_auxiliary=images["auxiliary"],
+                   feature_radius=radius_px * spec.pixel_size)
     # one render per still image: averaging frames would not reduce a detection error that is
     # the same in every frame, so the stills carry the per-frame noise level
     return replace(scenario, measurements=meas, still_noise_std=scenario.noise_std)

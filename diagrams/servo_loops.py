@@ -26,7 +26,7 @@ from diagrams.camera_plants import CameraPlantFactory, make_free_flying_camera
 from diagrams.rendered_camera import pinhole_camera_factory, rendered_camera_metrics
 from vsdrake.math.decomposition import decompose_with_auxiliary
 from vsdrake.math.plan_images import plan_from_images
-from vsdrake.math.planning import ImagePlan, PlanLimits
+from vsdrake.math.planning import DEFAULT_SAFETY_MARGIN, ImagePlan, PlanLimits
 from vsdrake.math.servo import ControllerConfig, ServoModel
 from vsdrake.optim import drake_path_optimizer
 from vsdrake.systems.controller import AdaptiveIBVSController
@@ -88,6 +88,12 @@ def plan_limits_for(config: ControllerConfig, duration_s: float | None = None) -
     return config.plan_limits(duration_s)
 
 
+#: Safety margin of a plan for features with markers of a size (the rendered camera's discs),
+#: in multiples of the largest marker radius seen in the initial and desired images: a path
+#: may bring the camera closer to the target than either view, which enlarges the discs.
+FEATURE_MARGIN_FACTOR = 1.5
+
+
 def plan_scenario(
     scenario: Scenario, config: ControllerConfig, *, duration_s=None, policy: str = "margin",
     safety_margin: float | None = None, optimizer="drake",
@@ -100,6 +106,11 @@ def plan_scenario(
     if isinstance(optimizer, str):
         optimizer = drake_path_optimizer() if optimizer == "drake" else None
     meas = scenario.measurements
+    if meas.feature_radius > 0.0:  # markers lost once they touch the border: keep them inside
+        half = 0.5 * float(np.min(np.diff(np.asarray(meas.image_bounds), axis=1)))
+        needed = FEATURE_MARGIN_FACTOR * meas.feature_radius / half
+        safety_margin = max(DEFAULT_SAFETY_MARGIN if safety_margin is None else safety_margin,
+                            needed)
     return plan_from_images(
         meas.K,
         meas.p_initial,

@@ -187,3 +187,38 @@ def test_cli_refuses_a_camera_without_pixel_size(tmp_path, capsys):
     code = main(["run", "--tasks", str(tmp_path / "roll.json"), "--save-frames", str(tmp_path),
                  "--out", str(tmp_path / "r.json"), "--workers", "0"])
     assert code == 2 and "--save-frames needs --camera rendered" in capsys.readouterr().err
+
+
+def test_plans_keep_the_discs_whole_inside_the_image():
+    """A close approach (the camera ends 4x nearer, 156 deg of rotation): the discs grow to
+    tens of pixels, and a path that keeps only their centres 32 px inside lost one to the
+    detector at t = 3.7 s (`target_lost`). The plan's margin now covers the largest disc
+    radius seen in the initial and desired images (x 1.5), and the run converges in view."""
+    import importlib.util
+    from pathlib import Path
+
+    from vsdrake.app.runner import RunConfig, run_task
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "rendered_camera_suite.py"
+    spec = importlib.util.spec_from_file_location("rendered_camera_suite", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    suite = module.rendered_camera_suite(seed=31)
+    result = run_task(suite, "random_s31_0001", RunConfig(camera="rendered", options=QUICK))
+    assert result["status"] == "converged", result.get("message")
+    assert not result["left_image"] and result["final_position_error_rel"] < 5e-3
+
+
+def test_detected_disc_radius_matches_the_geometry():
+    """detect_discs_and_radii: a fronto-parallel disc of radius r at depth Z has the image
+    radius f r / Z (within a pixel's share of anti-aliasing)."""
+    from vsdrake.math.detection import detect_discs_and_radii
+
+    P = square_target(0.2)
+    spec = rc.RenderedCameraSpec(K800, B800, 1.0, P, np.eye(4))
+    Z = 0.8
+    (_, v, img), = rc.render_and_detect(spec, [pose(np.eye(3), [0.0, 0.0, -Z])])
+    _, visible, _, radii = detect_discs_and_radii(img, disc_colours(4))
+    assert visible.all() and v.all()
+    expected = 800.0 * board_layout(P)[0] / Z
+    np.testing.assert_allclose(radii, expected, rtol=0.03)

@@ -32,6 +32,7 @@ from scipy import ndimage
 __all__ = [
     "DISC_COLOURS",
     "DetectionParams",
+    "detect_discs_and_radii",
     "disc_colours",
     "pixel_camera",
     "pixels_to_image",
@@ -184,6 +185,8 @@ def _candidates(img: np.ndarray, params: DetectionParams) -> np.ndarray:
 def detect_discs(rgb: np.ndarray, colours: np.ndarray, params: DetectionParams | None = None):
     """Find each coloured disc in an RGB image and its sub-pixel centroid.
 
+    (:func:`detect_discs_and_radii` also returns each disc's size in the image.)
+
     Parameters
     ----------
     rgb : (H, W, 3) or (H, W, 4) uint8 image (alpha channel ignored).
@@ -198,6 +201,16 @@ def detect_discs(rgb: np.ndarray, colours: np.ndarray, params: DetectionParams |
         (``"not found"``, ``"several blobs"``, ``"touches the image border"``, ``"too small"``,
         ``"touches another disc"``, ``"not an ellipse (occluded or cut)"``).
     """
+    return detect_discs_and_radii(rgb, colours, params)[:3]
+
+
+def detect_discs_and_radii(rgb: np.ndarray, colours: np.ndarray,
+                           params: DetectionParams | None = None):
+    """:func:`detect_discs` plus ``radii_px`` (N,): each visible disc's largest semi-axis in
+    the image [px] (``2 sqrt(lambda_max)`` of its coverage covariance; NaN if not visible).
+
+    A disc is reported visible only whole, so a point closer to the image border than its
+    disc's radius is lost to the detector: planning keeps the points this far inside."""
     params = params or DetectionParams()
     img = np.asarray(rgb)[..., :3]
     colours = np.asarray(colours, dtype=float)
@@ -252,6 +265,7 @@ def detect_discs(rgb: np.ndarray, colours: np.ndarray, params: DetectionParams |
         blobs[c].append((alpha, ys.start, xs.start, touches))
     centroids = np.full((n, 2), np.nan)
     visible = np.zeros(n, dtype=bool)
+    radii = np.full(n, np.nan)
     reasons = []
     for c in range(n):
         reason = ""
@@ -287,8 +301,9 @@ def detect_discs(rgb: np.ndarray, colours: np.ndarray, params: DetectionParams |
                 else:
                     centroids[c] = mean
                     visible[c] = True
+                    radii[c] = 2.0 * np.sqrt(np.linalg.eigvalsh(cov)[-1])
         reasons.append(reason)
-    return centroids, visible, reasons
+    return centroids, visible, reasons, radii
 
 
 def fit_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:

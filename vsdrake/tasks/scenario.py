@@ -28,6 +28,9 @@ class Measurements:
     p_initial, p_desired, p_auxiliary : (N, 2) images of the target (image coordinates).
     image_bounds : (2, 2) ``[[u_min, u_max], [v_min, v_max]]``.
     pixel_size : one pixel in K's units if the camera gives it (messages in pixels), else None.
+    feature_radius : how far a feature's marker extends around its point in the images, in K's
+        units (0 for points; the rendered camera's discs: their largest image radius in the
+        initial and desired views). A point closer than this to the border is lost.
     """
 
     K: np.ndarray
@@ -36,6 +39,7 @@ class Measurements:
     p_auxiliary: np.ndarray
     image_bounds: np.ndarray
     pixel_size: float | None = None
+    feature_radius: float = 0.0
 
 
 @dataclass(frozen=True)
