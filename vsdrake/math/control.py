@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["damped_pinv", "largest_feasible_scale", "bounded_twist"]
+__all__ = ["damped_pinv", "noise_aware_pinv", "largest_feasible_scale", "bounded_twist"]
 
 
 def damped_pinv(J: np.ndarray, rcond: float = 1e-9, damping: float = 0.0) -> np.ndarray:
@@ -37,6 +37,46 @@ def damped_pinv(J: np.ndarray, rcond: float = 1e-9, damping: float = 0.0) -> np.
         else np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
     )
     return (Vt.T * inv) @ U.T
+
+
+def noise_aware_pinv(
+    J: np.ndarray,
+    noise_std: float,
+    prior_rad: float,
+    prior_m: float,
+    rcond: float = 1e-9,
+) -> np.ndarray:
+    """The inverse of ``J`` that gives the most likely pose correction under image noise.
+
+    The feedback solves ``J delta = e`` for the pose correction ``delta = [dtheta; dp]``
+    (the twist is ``k delta``), but the error ``e`` carries the image noise (std
+    ``noise_std`` per coordinate). With the prior that the camera is within about
+    ``prior_rad`` and ``prior_m`` of its reference, the maximum a-posteriori correction is::
+
+        delta = (J^T J + sigma^2 W^2)^-1 J^T e,   W = diag(1/prior_rad (x3), 1/prior_m (x3))
+
+    i.e. a damped least-squares inverse of the column-scaled ``J D`` (``D = W^-1``) with the
+    damping ``sigma``. Directions that the image resolves well (singular value of ``J D``
+    much above ``sigma``) keep the full pseudo-inverse. A direction that the image hardly
+    resolves (for a small, far planar target, the tilt/sideways-translation pair of its pose
+    ambiguity, singular value ``s`` with ``s D ~ sigma``) no longer turns each frame's noise
+    into a correction of ``sigma / s`` (tens of centimetres for one pixel), which saturates
+    the velocity bounds and walks the camera along the ambiguity into the mirror pose. The
+    fixed points are those of the pseudo-inverse (``J^T e = 0``). With ``noise_std == 0`` it
+    is the plain pseudo-inverse.
+
+    Parameters
+    ----------
+    J : (M, 6) interaction matrix (image units per [rad, m]). noise_std : image noise std
+    (same image units). prior_rad, prior_m : prior size of the pose correction [rad, m].
+    rcond : as in :func:`damped_pinv`.
+
+    Returns
+    -------
+    (6, M) array.
+    """
+    D = np.array([prior_rad] * 3 + [prior_m] * 3, dtype=float)
+    return D[:, None] * damped_pinv(J * D, rcond, noise_std)
 
 
 def _max_scale_in_ball(a: np.ndarray, b: np.ndarray, r: float) -> float:
@@ -73,6 +113,7 @@ def bounded_twist(
     max_linear: float,
     beta_cap: float = 1.0,
     slow_reference: bool = True,
+    J_pinv_feedback: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """The IBVS twist ``V = J^+ (beta x_d_dot + k e)`` within the velocity bounds.
 
@@ -86,13 +127,15 @@ def bounded_twist(
     beta_cap : upper bound of the time scale (e.g. a ramp limit), in ``[0, 1]``.
     slow_reference : if False, never slow the reference (``beta = 1``) and only scale the
         whole twist into the bounds (for comparison: the tracking error then grows).
+    J_pinv_feedback : (6, 2N) inverse used for the feedback ``k e`` only (default
+        ``J_pinv``; under image noise :func:`noise_aware_pinv`).
 
     Returns
     -------
     V : (6,) bounded twist ``[omega; v]``.
     beta : time scale in ``[0, beta_cap]`` applied to the reference.
     """
-    V_fb = gain * (J_pinv @ error)
+    V_fb = gain * ((J_pinv if J_pinv_feedback is None else J_pinv_feedback) @ error)
     V_ff = J_pinv @ xd_dot
     if slow_reference:
         beta = min(beta_cap, largest_feasible_scale(V_fb, V_ff, max_angular, max_linear))

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import depth as dep
 from .bounds import DEFAULT_VELOCITY_BOUNDS, VelocityBounds
-from .control import bounded_twist, damped_pinv
+from .control import bounded_twist, damped_pinv, noise_aware_pinv
 from .homography import (
     depth_ratios,
     euclidean_homography,
@@ -76,6 +76,11 @@ class ControllerConfig:
     min_gain : lower bound of the averaging gain at rest under noise [1/s].
     settle_hold_s : the full gain is kept this long after the error first reaches the noise
         level (the remaining transient dies out before the averaging starts) [s].
+    tracking_prior_m, tracking_prior_rad : under noise, the prior size of the pose
+        correction that the feedback makes (the camera is believed within about this of its
+        reference): the feedback is the most likely correction given the noisy image error
+        (:func:`~vsdrake.math.control.noise_aware_pinv`), so it no longer drives the
+        directions that the image barely resolves [m, rad].
     """
 
     period_s: float = 0.04
@@ -94,6 +99,8 @@ class ControllerConfig:
     settle_sigma: float = 4.0
     min_gain: float = 0.05
     settle_hold_s: float = 1.0
+    tracking_prior_m: float = 0.05
+    tracking_prior_rad: float = 0.05
 
     def __post_init__(self):
         for key in (
@@ -103,6 +110,8 @@ class ControllerConfig:
             "max_angular_speed_radps",
             "distance_guess_m",
             "beta_ramp_s",
+            "tracking_prior_m",
+            "tracking_prior_rad",
         ):
             value = getattr(self, key)
             if not (np.isfinite(value) and value > 0.0):
@@ -351,15 +360,25 @@ def servo_step(
             and config.feedforward and np.any(xd_dot != 0.0)):
         V_ref = np.asarray(V_desired_scaled, dtype=float)
         ff = J @ np.concatenate([V_ref[:3], V_ref[3:] / theta_hat])  # J^+ (J V) = V
+    k = averaging_gain(config, rest)
+    J_pinv_fb = None
+    if sigma > 0.0:  # the noise must not drive the weakly resolved directions
+        # the prior is on the feedback twist (about gain * tracking_prior); the noise of
+        # k_avg * e is k_avg * sigma, so at rest with the averaging gain k_avg the damping
+        # falls with it (the noise-driven twist stays below the prior either way)
+        noise = config.noise_std * k / config.gain
+        J_pinv_fb = noise_aware_pinv(J, noise, config.tracking_prior_rad,
+                                     config.tracking_prior_m, config.rcond)
     V, beta = bounded_twist(
         J_pinv,
         error,
         ff,
-        averaging_gain(config, rest),
+        k,
         config.max_angular_speed_radps,
         config.max_linear_speed_mps,
         beta_cap,
         config.slow_reference,
+        J_pinv_fb,
     )
 
     if mode == "plane":
