@@ -15,8 +15,12 @@ units) the plane law filters its depth ratios and weights its adaptation by the 
 within ``settle_sigma`` noise standard deviations for ``settle_hold_s``, the feedback gain
 falls as ``k / (1 + n k T)`` after ``n`` more such frames (down to ``min_gain``): the camera
 then moves by the running mean of the measured error instead of following each frame's noise
-(back to ``k`` if the error grows beyond twice that level). With exact images
-(``noise_std == 0``) nothing of this is active.
+(back to ``k`` if the error grows beyond twice that level). The feedback ``k e`` is inverted
+with :func:`~vsdrake.math.control.noise_aware_pinv` (the most likely pose correction given
+the noisy error and the prior ``tracking_prior_m`` / ``tracking_prior_rad``), so the
+directions that the image barely resolves (a small, far target's tilt/sideways pair) are not
+driven by the noise into the target's mirror pose. With exact images (``noise_std == 0``)
+nothing of this is active.
 
 Used unchanged by the Drake controller system and by the plain numpy baseline loop.
 """
