@@ -15,7 +15,8 @@ units) the plane law filters its depth ratios and weights its adaptation by the 
 within ``settle_sigma`` noise standard deviations for ``settle_hold_s``, the feedback gain
 falls as ``k / (1 + n k T)`` after ``n`` more such frames (down to ``min_gain``): the camera
 then moves by the running mean of the measured error instead of following each frame's noise
-(back to ``k`` if the error grows beyond twice that level). The feedback ``k e`` is inverted
+(back to ``k`` if the error grows beyond twice that level). Tracking a plan (the reference
+twist ``V_desired_scaled`` given), the feedback ``k e`` is inverted
 with :func:`~vsdrake.math.control.noise_aware_pinv` (the most likely pose correction given
 the noisy error and the prior ``tracking_prior_m`` / ``tracking_prior_rad``), so the
 directions that the image barely resolves (a small, far target's tilt/sideways pair) are not
@@ -80,7 +81,7 @@ class ControllerConfig:
     min_gain : lower bound of the averaging gain at rest under noise [1/s].
     settle_hold_s : the full gain is kept this long after the error first reaches the noise
         level (the remaining transient dies out before the averaging starts) [s].
-    tracking_prior_m, tracking_prior_rad : under noise, the prior size of the pose
+    tracking_prior_m, tracking_prior_rad : under noise, tracking a plan, the prior size of the pose
         correction that the feedback makes (the camera is believed within about this of its
         reference): the feedback is the most likely correction given the noisy image error
         (:func:`~vsdrake.math.control.noise_aware_pinv`), so it no longer drives the
@@ -293,7 +294,9 @@ def servo_step(
     V_desired_scaled : (6,) the plan's reference twist ``[omega; v / d_i]`` (optional). Under
         noise in the ``plane`` mode the feedforward is this twist (translation times the
         estimated ``d_i``) instead of ``J^+ x_d_dot``: image-space feedforward follows the
-        noisy image along the planar pose ambiguity of small, far targets.
+        noisy image along the planar pose ambiguity of small, far targets Given under noise
+        (a planned loop), the feedback uses the noise-aware inverse
+        (:func:`~vsdrake.math.control.noise_aware_pinv`).
 
     Returns
     -------
@@ -366,7 +369,9 @@ def servo_step(
         ff = J @ np.concatenate([V_ref[:3], V_ref[3:] / theta_hat])  # J^+ (J V) = V
     k = averaging_gain(config, rest)
     J_pinv_fb = None
-    if sigma > 0.0:  # the noise must not drive the weakly resolved directions
+    if sigma > 0.0 and V_desired_scaled is not None:  # tracking a plan under noise: the
+        # noise must not drive the weakly resolved directions (classical IBVS has no plan
+        # whose tracking error the prior describes: its "correction" is the whole motion)
         # the prior is on the feedback twist (about gain * tracking_prior); the noise of
         # k_avg * e is k_avg * sigma, so at rest with the averaging gain k_avg the damping
         # falls with it (the noise-driven twist stays below the prior either way)
