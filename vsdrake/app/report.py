@@ -29,7 +29,7 @@ import numpy as np
 
 from vsdrake.app.batch import read_stream
 from vsdrake.jsonio import json_safe
-from vsdrake.plots.report_plots import plot_success
+from vsdrake.plots.report_plots import edge_label, plot_success
 from vsdrake.sim.metrics import STATUSES, task_geometry
 from vsdrake.tasks import load_tasks
 
@@ -211,10 +211,6 @@ def _num(x: float | None, fmt: str = ".2f") -> str:
     return "–" if x is None else format(x, fmt)
 
 
-def _edge(x: float) -> str:
-    return "∞" if math.isinf(x) else f"{x:g}"
-
-
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     return lines + ["| " + " | ".join(r) + " |" for r in rows]
@@ -266,7 +262,7 @@ def markdown_report(summary: dict, sources: Sequence[str] = ()) -> str:
             hi = "]" if k == len(first) - 1 else ")"
             rows.append(
                 [
-                    f"[{_edge(b['lo'])}, {_edge(b['hi'])}{hi}",
+                    f"[{edge_label(b['lo'])}, {edge_label(b['hi'])}{hi}",
                     *(_cell(s[key][k]["converged"], s[key][k]["n"]) for s in methods.values()),
                 ]
             )

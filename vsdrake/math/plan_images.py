@@ -14,6 +14,7 @@ import numpy as np
 from .decomposition import HomographyDecomposition, decompose_with_auxiliary
 from .optimized_path import OPTIMIZED
 from .planning import ImagePlan, PlanLimits, PlanningError, plan_image_trajectory
+from .timelaw import quintic_rate
 
 __all__ = ["plan_from_images", "EndCorrectedPlan"]
 
@@ -114,16 +115,14 @@ class EndCorrectedPlan(ImagePlan):
 
     def reference_at(self, tau: float):
         ref = super().reference_at(tau)
-        tau = min(max(float(tau), 0.0), 1.0)
-        s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
-        sdot = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        s, sdot = self.time_law_at(tau)
         off = self.end_offset.ravel()
         return ref._replace(x_d=ref.x_d + s * off, xd_dot=ref.xd_dot + sdot * off)
 
     def sample_phase(self, tau, t=None):
         out = super().sample_phase(tau, t)
         tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), 0.0, 1.0)
-        rate = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        rate = quintic_rate(tau) / self.duration_s if self.duration_s > 0 else 0.0 * tau
         off = self.end_offset
         return replace(
             out,

@@ -168,6 +168,14 @@ class ImagePlan:
             },
         )
 
+    def time_law_at(self, tau: float) -> tuple[float, float]:
+        """``(s, ds/dt)`` of the quintic law at one normalised time (clipped to ``[0, 1]``;
+        scalar arithmetic: the per-frame hot path)."""
+        tau = min(max(float(tau), 0.0), 1.0)
+        s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+        sdot = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        return s, sdot
+
     def reference_at(self, tau: float):
         """The reference at one normalised time (the per-frame hot path; same values as
         :meth:`sample_phase`, without its stacking).
@@ -180,9 +188,7 @@ class ImagePlan:
         ``p`` (3,) scaled reference position.
         """
         f, path = self._fast, self.path
-        tau = min(max(float(tau), 0.0), 1.0)
-        s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
-        sdot = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
+        s, sdot = self.time_law_at(tau)
         if f is None:  # optimised spline path
             p, dp, R_d, w = path.evaluate(np.array([s]))
             x, dx, _ = reference_features(self.K, self.m_initial, self.n_i, w, R_d, p, dp)

@@ -8,10 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_success"]
+__all__ = ["plot_success", "edge_label"]
 
 
-def _edge(x: float) -> str:
+def edge_label(x: float) -> str:
+    """A bin edge as text: ``"∞"`` for infinity, else ``f"{x:g}"``."""
     return "∞" if math.isinf(x) else f"{x:g}"
 
 
@@ -27,7 +28,7 @@ def plot_success(summary: dict, key: str, path: str | os.PathLike) -> Path:
     labels = []
     for method, s in summary["methods"].items():
         bins = s[key]
-        labels = [f"{_edge(b['lo'])}–{_edge(b['hi'])}" for b in bins]
+        labels = [f"{edge_label(b['lo'])}–{edge_label(b['hi'])}" for b in bins]
         y = [np.nan if b["success_rate"] is None else 100.0 * b["success_rate"] for b in bins]
         ax.plot(range(len(bins)), y, marker="o", label=f"{method} ({s['tasks']} tasks)")
     ax.set_xticks(range(len(labels)), labels)
