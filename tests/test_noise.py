@@ -130,7 +130,7 @@ def test_settle_rule_under_noise_stops_at_the_noise_level_or_a_plateau():
     plateau = SettleRule(o, sigma, T)  # stuck at 2 levels: stops after two windows
     reason = next(r for k in range(1000) if (r := plateau.update(k * T, 2 * plateau.level)))
     assert "no longer decreasing" in reason
-    assert len(plateau.errors) == 2 * plateau.window
+    assert plateau.state.count[0] == 2 * plateau.params.window  # two full windows
     falling = SettleRule(o, sigma, T)  # still decreasing fast: goes on
     assert not any(falling.update(k * T, 5 * falling.level * 0.9 ** k) for k in range(40))
 

@@ -163,7 +163,7 @@ def test_controller_update_holds_the_command_in_state():
     plan, dec, _, _ = _plan(5)
     model = ServoModel.from_views(PAPER_K, p_i, dec.solution.n, dec.H)
     expected = servo_step(model, cfg, initial_state(model, cfg), p_i.ravel(), p_f.ravel(),
-                          np.zeros(8)).V_WC_C
+                          np.zeros(8)).V_WC_C[0]
     assert np.linalg.norm(expected) > 1e-3  # a real motion, not a zero command
     np.testing.assert_allclose(V, expected, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(ctrl.GetOutputPort("feature_error").Eval(ctx), (p_f - p_i).ravel())

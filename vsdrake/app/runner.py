@@ -19,6 +19,7 @@ from vsdrake.app.task_setup import (
     controller_for,
     rendered_setup,
     task_noise_std,
+    task_seed,
 )
 from vsdrake.filenames import check_name
 from vsdrake.tasks import Task, TaskSuite
@@ -91,23 +92,29 @@ def plant_setup(suite: TaskSuite, task: Task, config: RunConfig, meshcat=None):
     return arm_task_setup(task, meshcat=meshcat, path_O=path)
 
 
-def _build(suite: TaskSuite, task: Task, config: RunConfig, factory, X_WO, wrap=None):
-    """The closed loop of one task on the plant ``factory`` (None: the free-flying camera);
-    ``wrap`` (e.g. a replay's ``wrap``) is applied to the plant factory last."""
-    from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
+def _scenario(suite: TaskSuite, task: Task, config: RunConfig, X_WO=None):
+    """The task's scenario as the run's camera sees it (believed K, noise, stills)."""
     from vsdrake.tasks.scenario import scenario_from_task
 
-    controller = controller_for(suite, task, config)
-    sc = scenario_from_task(
+    return scenario_from_task(
         suite,
         task,
         X_WO=X_WO,
         K_believed=believed_K(suite, task, config),
-        noise_std=controller.noise_std,
-        seed=config.seed,
+        noise_std=controller_for(suite, task, config).noise_std,
+        seed=task_seed(config, task),
         desired_image=config.desired_image,
         still_frames=config.still_frames,
     )
+
+
+def _build(suite: TaskSuite, task: Task, config: RunConfig, factory, X_WO, wrap=None):
+    """The closed loop of one task on the plant ``factory`` (None: the free-flying camera);
+    ``wrap`` (e.g. a replay's ``wrap``) is applied to the plant factory last."""
+    from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
+
+    controller = controller_for(suite, task, config)
+    sc = _scenario(suite, task, config, X_WO)
     kw = {}
     if config.camera == "rendered":
         sc, factory, kw = rendered_setup(suite, task, config, sc, factory)
@@ -259,18 +266,9 @@ def _run_task(suite: TaskSuite, task: Task, config: RunConfig) -> dict:
 def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 200) -> dict:
     """Plan one task from its synthesised images; the ``plans`` entry of ``vsdrake plan``."""
     from diagrams.servo_loops import plan_scenario
-    from vsdrake.tasks.scenario import scenario_from_task
 
     controller = controller_for(suite, task, config)
-    sc = scenario_from_task(
-        suite,
-        task,
-        noise_std=controller.noise_std,
-        seed=config.seed,
-        desired_image=config.desired_image,
-        still_frames=config.still_frames,
-        K_believed=believed_K(suite, task, config),
-    )
+    sc = _scenario(suite, task, config)
     plan, dec = plan_scenario(
         sc, controller, duration_s=config.duration_s, policy=config.policy,
         safety_margin=config.safety_margin,

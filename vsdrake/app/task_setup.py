@@ -13,7 +13,7 @@ from vsdrake.app.config import RunConfig
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.tasks import Task, TaskSuite
 
-__all__ = ["believed_K", "task_noise_std", "controller_for", "check_rendered_camera",
+__all__ = ["believed_K", "task_seed", "task_noise_std", "controller_for", "check_rendered_camera",
            "frames_directory", "rendered_setup", "RENDERED_NOISE_PX"]
 
 
@@ -33,6 +33,14 @@ def believed_K(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray | 
     the camera's K with ``config.focal_error`` and ``config.principal_point_error``."""
     return _believed_K(suite.camera_for(task).K, config.focal_error,
                        config.principal_point_error)
+
+
+def task_seed(config: RunConfig, task: Task) -> int:
+    """The image-noise seed of ``task``: ``config.seed`` and the task's name hashed together,
+    so every task has its own noise stream, whatever the tasks run with it (batch, resume)."""
+    import zlib
+
+    return zlib.crc32(f"{int(config.seed)}:{task.name}".encode())
 
 
 def task_noise_std(suite: TaskSuite, task: Task, config: RunConfig) -> float:

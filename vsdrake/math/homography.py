@@ -24,6 +24,9 @@ __all__ = [
     "scaled_points",
     "depth_ratios",
     "four_point_basis",
+    "four_point_basis_batch",
+    "frame_depth_ratios_batch",
+    "FRAME_RATIO_FAULTS",
     "frame_depth_ratios",
 ]
 
@@ -252,44 +255,98 @@ def depth_ratios(H: np.ndarray, m_i: np.ndarray, n_i: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------- per-frame fast path
 
 
+def four_point_basis_batch(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Projective bases ``B = [m1 m2 m3] diag(l)`` with ``B 1 = m4`` of stacks of 4 rays.
+
+    Parameters
+    ----------
+    m : (M, 4, 3) rays of M images.
+
+    Returns
+    -------
+    B : (M, 3, 3) bases (identity-based where not ``ok``); ok : (M,) bool, False when three
+    rays are (nearly) coplanar through the centre, i.e. three image points collinear.
+    """
+    (x1, y1, z1), (x2, y2, z2), (x3, y3, z3), (x4, y4, z4) = (m[:, j].T for j in range(4))
+    ax, ay, az = y2 * z3 - z2 * y3, z2 * x3 - x2 * z3, x2 * y3 - y2 * x3  # m2 x m3
+    det = x1 * ax + y1 * ay + z1 * az  # Cramer's rule for [m1 m2 m3] l = m4
+    n2 = (m[:, :3] * m[:, :3]).sum(axis=2)
+    ok = np.abs(det) > 1e-12 * np.sqrt(n2[:, 0] * n2[:, 1] * n2[:, 2])
+    d = np.where(ok, det, 1.0)
+    lam = np.empty((len(m), 3))
+    lam[:, 0] = x4 * ax + y4 * ay + z4 * az
+    lam[:, 1] = x4 * (y3 * z1 - z3 * y1) + y4 * (z3 * x1 - x3 * z1) + z4 * (x3 * y1 - y3 * x1)
+    lam[:, 2] = x4 * (y1 * z2 - z1 * y2) + y4 * (z1 * x2 - x1 * z2) + z4 * (x1 * y2 - y1 * x2)
+    lam /= d[:, None]
+    ok &= np.abs(lam).min(axis=1) >= 1e-9
+    Q = np.swapaxes(m[:, :3], 1, 2)  # columns m1, m2, m3
+    return Q * lam[:, None, :], ok
+
+
 def four_point_basis(m: np.ndarray) -> np.ndarray:
     """Projective basis ``B = [m1 m2 m3] diag(l)`` with ``B 1 = m4`` of 4 rays (4, 3).
 
     Then ``H = B_dst B_src^{-1}`` is the exact homography of 4 correspondences (docs/method.md §2:
     the DLT interpolates 4 points). Raises ``ValueError`` when three rays are (nearly) coplanar
-    through the centre, i.e. three image points collinear.
+    through the centre, i.e. three image points collinear. (One task of
+    :func:`four_point_basis_batch`.)
     """
-    Q = m[:3].T
-    det = np.linalg.det(Q)
-    scale = float(np.prod(np.linalg.norm(m[:3], axis=1)))
-    lam = np.linalg.solve(Q, m[3]) if abs(det) > 1e-12 * scale else None
-    if lam is None or np.min(np.abs(lam)) < 1e-9:
+    B, ok = four_point_basis_batch(np.asarray(m, dtype=float)[None])
+    if not ok[0]:
         raise ValueError("image: three collinear or repeated points (target seen edge-on)")
-    return Q * lam
+    return B[0]
+
+
+#: Why :func:`frame_depth_ratios_batch` found no depth ratios in an image (codes of its ``why``).
+FRAME_RATIO_FAULTS = {
+    1: "image: three collinear or repeated points (target seen edge-on)",
+    2: "current image: inconsistent depth signs (a point behind the camera?)",
+    3: "current image: a target point is behind the camera",
+}
+
+
+def frame_depth_ratios_batch(
+    B_src_inv: np.ndarray, m_src: np.ndarray, c_src: np.ndarray, m_dst: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``Z_j^dst / d_i`` for stacks of 4-point images from the exact 4-point homography (the
+    controller's per-frame measurement of law L2; the same as :func:`euclidean_homography`
+    followed by :func:`depth_ratios`, at a fraction of the cost). Task by task, nothing is
+    reduced across the stack.
+
+    Parameters
+    ----------
+    B_src_inv : (M, 3, 3) inverses of :func:`four_point_basis` of the source (initial) rays.
+    m_src : (M, 4, 3) source rays; c_src : (M, 4) ``n_i^T m_src,j``.
+    m_dst : (M, 4, 3) rays of the current images.
+
+    Returns
+    -------
+    zeta : (M, 4) ratios (meaningless where ``why != 0``); why : (M,) int, 0 for a valid
+    measurement, else a key of :data:`FRAME_RATIO_FAULTS`.
+    """
+    B, ok = four_point_basis_batch(m_dst)
+    H = B @ B_src_inv
+    s2 = np.linalg.svd(H, compute_uv=False)[:, 1]
+    s2[s2 <= 0.0] = 1.0
+    Hm = m_src @ H.transpose(0, 2, 1)  # rows: H m_src,j
+    sg = (Hm * m_dst).sum(axis=2)
+    neg = (sg < 0.0).all(axis=1)
+    sign = np.where(neg, -1.0, 1.0) / s2  # sigma_2(H) = 1, positive depths
+    zeta = Hm[..., 2] * sign[:, None] / c_src
+    why = np.zeros(len(m_dst), dtype=int)
+    why[~(zeta > 0.0).all(axis=1)] = 3
+    why[~(neg | (sg > 0.0).all(axis=1))] = 2
+    why[~ok] = 1
+    return zeta, why
 
 
 def frame_depth_ratios(
     B_src_inv: np.ndarray, m_src: np.ndarray, c_src: np.ndarray, m_dst: np.ndarray
 ) -> np.ndarray:
-    """``Z_j^dst / d_i`` for 4 points from the exact 4-point homography (the controller's
-    per-frame measurement of law L2; same result as :func:`euclidean_homography` followed by
-    :func:`depth_ratios`, at a fraction of the cost).
-
-    Parameters
-    ----------
-    B_src_inv : (3, 3) inverse of :func:`four_point_basis` of the source (initial) rays.
-    m_src : (4, 3) source rays; c_src : (4,) ``n_i^T m_src,j``.
-    m_dst : (4, 3) rays of the current image.
-    """
-    H = four_point_basis(m_dst) @ B_src_inv
-    H = H / np.linalg.svd(H, compute_uv=False)[1]
-    Hm = m_src @ H.T
-    sg = np.einsum("ij,ij->i", Hm, m_dst)
-    if np.all(sg < 0.0):
-        Hm = -Hm
-    elif not np.all(sg > 0.0):
-        raise ValueError("current image: inconsistent depth signs (a point behind the camera?)")
-    zeta = Hm[:, 2] / c_src
-    if not np.all(zeta > 0.0):
-        raise ValueError("current image: a target point is behind the camera")
-    return zeta
+    """One image of :func:`frame_depth_ratios_batch`: (4,) ratios from ``B_src_inv`` (3, 3),
+    ``m_src`` (4, 3), ``c_src`` (4,) and ``m_dst`` (4, 3); raises ``ValueError`` (with the
+    reason of :data:`FRAME_RATIO_FAULTS`) where the batch gives none."""
+    zeta, why = frame_depth_ratios_batch(B_src_inv[None], m_src[None], c_src[None], m_dst[None])
+    if why[0]:
+        raise ValueError(FRAME_RATIO_FAULTS[int(why[0])])
+    return zeta[0]

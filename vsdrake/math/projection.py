@@ -164,29 +164,28 @@ def interaction_matrix_normalized(m: np.ndarray, Z: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    m : (N, 2) normalised image points.
-    Z : (N,) depths along the optical axis [m].
+    m : (..., N, 2) normalised image points (leading axes: a stack of images, e.g. tasks).
+    Z : (..., N) depths along the optical axis [m].
 
     Returns
     -------
-    (2N, 6) array.
+    (..., 2N, 6) array.
     """
     m = np.asarray(m, dtype=float)
-    x, y = m[:, 0], m[:, 1]
+    x, y = m[..., 0], m[..., 1]
     iz = 1.0 / np.asarray(Z, dtype=float)
-    n = m.shape[0]
-    L = np.zeros((n, 2, 6))
-    L[:, 0, 0] = x * y
-    L[:, 0, 1] = -(1.0 + x * x)
-    L[:, 0, 2] = y
-    L[:, 0, 3] = -iz
-    L[:, 0, 5] = x * iz
-    L[:, 1, 0] = 1.0 + y * y
-    L[:, 1, 1] = -x * y
-    L[:, 1, 2] = -x
-    L[:, 1, 4] = -iz
-    L[:, 1, 5] = y * iz
-    return L.reshape(2 * n, 6)
+    L = np.zeros(m.shape[:-1] + (2, 6))
+    L[..., 0, 0] = x * y
+    L[..., 0, 1] = -(1.0 + x * x)
+    L[..., 0, 2] = y
+    L[..., 0, 3] = -iz
+    L[..., 0, 5] = x * iz
+    L[..., 1, 0] = 1.0 + y * y
+    L[..., 1, 1] = -x * y
+    L[..., 1, 2] = -x
+    L[..., 1, 4] = -iz
+    L[..., 1, 5] = y * iz
+    return L.reshape(m.shape[:-2] + (2 * m.shape[-2], 6))
 
 
 def interaction_matrix(K: np.ndarray, p: np.ndarray, Z: np.ndarray) -> np.ndarray:
@@ -197,17 +196,30 @@ def interaction_matrix(K: np.ndarray, p: np.ndarray, Z: np.ndarray) -> np.ndarra
 
     Parameters
     ----------
-    K : (3, 3) intrinsics.
-    p : (N, 2) image points.
-    Z : (N,) depths [m].
+    K : (3, 3) intrinsics, or (M, 3, 3) per image of a stack.
+    p : (N, 2) image points, or (M, N, 2) for a stack of M images.
+    Z : (N,) or (M, N) depths [m].
 
     Returns
     -------
-    (2N, 6) array.
+    (2N, 6) array, or (M, 2N, 6).
     """
-    L = interaction_matrix_normalized(normalize(K, p), Z).reshape(-1, 2, 6)
-    K2 = K[:2, :2]
-    return np.einsum("ij,njk->nik", K2, L).reshape(-1, 6)
+    K = np.asarray(K, dtype=float)
+    p = np.asarray(p, dtype=float)
+    if K.ndim == 2:
+        L = interaction_matrix_normalized(normalize(K, p), Z)
+        fx, s, fy = K[0, 0], K[0, 1], K[1, 1]
+    else:  # per-image intrinsics
+        Kb = K[:, None, :, :]
+        y = (p[..., 1] - Kb[..., 1, 2]) / Kb[..., 1, 1]
+        x = (p[..., 0] - Kb[..., 0, 2] - Kb[..., 0, 1] * y) / Kb[..., 0, 0]
+        L = interaction_matrix_normalized(np.stack([x, y], axis=-1), Z)
+        fx, s, fy = (K[:, None, None, i, j] for i, j in ((0, 0), (0, 1), (1, 1)))
+    L = L.reshape(L.shape[:-2] + (-1, 2, 6))
+    out = np.empty_like(L)
+    out[..., 0, :] = fx * L[..., 0, :] + s * L[..., 1, :]
+    out[..., 1, :] = fy * L[..., 1, :]
+    return out.reshape(L.shape[:-3] + (-1, 6))
 
 
 def inside_bounds(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:

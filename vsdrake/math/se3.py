@@ -26,6 +26,7 @@ __all__ = [
     "quaternion_from_rotation",
     "rotation_from_quaternion",
     "exp_twist",
+    "exp_twists",
     "pose_vector_from_matrix",
     "pose_matrix_from_vector",
     "body_twist_pose_rate",
@@ -282,6 +283,35 @@ def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
     return R
 
 
+def exp_twists(V_C: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Relative poses ``X_{C(t) C(t+dt)}`` of stacked constant body twists held ``dt`` seconds.
+
+    Parameters
+    ----------
+    V_C : (M, 6) spatial velocities ``[omega; v]`` expressed in the moving frame [rad/s, m/s].
+    dt : float, duration [s].
+
+    Returns
+    -------
+    R : (M, 3, 3) rotations and p : (M, 3) translations (closed-form SE(3) exponential).
+    """
+    V_C = np.asarray(V_C, dtype=float)
+    w, v = V_C[:, :3] * dt, V_C[:, 3:] * dt
+    th = np.sqrt(np.einsum("mi,mi->m", w, w))
+    W = skew(w)
+    W2 = W @ W
+    small = th < 1e-9
+    ts = np.where(small, 1.0, th)
+    A = np.where(small, 1.0, np.sin(ts) / ts)
+    B = np.where(small, 0.5, (1 - np.cos(ts)) / ts**2)
+    C = np.where(small, 0.0, (1 - A) / ts**2)
+    Bz = np.where(small, 0.0, B)  # first order below 1e-9 rad: R = I + W
+    eye = np.eye(3)
+    R = eye + A[:, None, None] * W + Bz[:, None, None] * W2
+    Vm = eye + B[:, None, None] * W + C[:, None, None] * W2
+    return R, np.einsum("mij,mj->mi", Vm, v)
+
+
 def exp_twist(V_C: np.ndarray, dt: float) -> np.ndarray:
     """Relative pose ``X_{C(t) C(t+dt)}`` for a constant body twist held for ``dt`` seconds.
 
@@ -292,22 +322,10 @@ def exp_twist(V_C: np.ndarray, dt: float) -> np.ndarray:
 
     Returns
     -------
-    (4, 4) transform (closed-form SE(3) exponential).
+    (4, 4) transform (one twist of :func:`exp_twists`).
     """
-    V_C = np.asarray(V_C, dtype=float)
-    w, v = V_C[:3] * dt, V_C[3:] * dt
-    th = float(np.linalg.norm(w))
-    W = skew(w)
-    if th < 1e-9:
-        R = np.eye(3) + W
-        Vm = np.eye(3) + 0.5 * W
-    else:
-        A = np.sin(th) / th
-        B = (1 - np.cos(th)) / th**2
-        C = (1 - A) / th**2
-        R = np.eye(3) + A * W + B * W @ W
-        Vm = np.eye(3) + B * W + C * W @ W
-    return pose(R, Vm @ v)
+    R, p = exp_twists(np.asarray(V_C, dtype=float)[None], dt)
+    return pose(R[0], p[0])
 
 
 def pose_vector_from_matrix(X: np.ndarray) -> np.ndarray:

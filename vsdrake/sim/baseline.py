@@ -1,8 +1,10 @@
-"""The same closed loop as the Drake diagram, written as a plain numpy loop.
+"""The same closed loop as the Drake diagram, written as a plain numpy loop over a batch.
 
-This is the comparison baseline of ``vsdrake bench``: the same plan, the same controller step
-(:func:`~vsdrake.math.servo.servo_step`), the same camera model, the same planner time
-scaling (with the same one-frame lag of the time scale), the same monitor checks, the same
+This is the comparison baseline of ``vsdrake bench``: for M >= 1 tasks, the same plans
+(:class:`~vsdrake.math.plan_batch.PlanBatch`), the same controller step
+(:func:`~vsdrake.math.servo.servo_step`), the same camera model and noise, the same planner
+time scaling (with the same one-frame lag of the time scale), the same per-task termination
+(:func:`~vsdrake.math.termination.termination_check`, tasks frozen once ended), the same
 logging at the camera rate and the same integrator (a fixed-step third-order Runge-Kutta step
 per camera period on :func:`~vsdrake.math.se3.body_twist_pose_rate`). Only Drake is missing.
 """
@@ -14,154 +16,151 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsdrake.math.planning import ImagePlan
-from vsdrake.math.projection import camera_image, frame_noise, visibility
+from vsdrake.math.plan_batch import PlanBatch
+from vsdrake.math.projection import camera_image, frame_noise_batch, visibility
 from vsdrake.math.se3 import body_twist_pose_rate, pose_vector_from_matrix, rotation_from_quaternion
-from vsdrake.math.servo import ControllerConfig, ServoModel, initial_state, servo_step
+from vsdrake.math.servo import initial_state, servo_step
+from vsdrake.math.termination import RUNNING, end_status, initial_termination, termination_check
 
-__all__ = ["NumpyLoopResult", "run_numpy_loop", "rk3_step"]
+__all__ = ["NumpyLoopResult", "run_numpy_loop", "numpy_loop_for", "rk3_step"]
 
 
 @dataclass(frozen=True)
 class NumpyLoopResult:
-    """Logs (rows = frames) and timing of a numpy-loop run."""
+    """Per task: logs (rows = frames up to the task's end), status and step count; and the
+    batch's wall time.
 
-    t: np.ndarray
-    features: np.ndarray
-    features_desired: np.ndarray
-    V_WC_C: np.ndarray
-    X_WC_vector: np.ndarray
-    status: str
-    steps: int
+    Attributes
+    ----------
+    t : list of (S_m,) frame times [s]. features, features_desired : list of (S_m, 2N).
+    V_WC_C : list of (S_m, 6). X_WC_vector : list of (S_m, 7). status : list of str.
+    steps : list of int (frames simulated per task). wall_time_s : the whole batch [s].
+    task_steps : total task-steps (sum of ``steps``).
+    """
+
+    t: list
+    features: list
+    features_desired: list
+    V_WC_C: list
+    X_WC_vector: list
+    status: list
+    steps: list
     wall_time_s: float
+
+    @property
+    def task_steps(self) -> int:
+        return int(sum(self.steps))
 
 
 def rk3_step(x: np.ndarray, V: np.ndarray, h: float) -> np.ndarray:
-    """One step of Kutta's third-order method on the pose kinematics (twist held constant)."""
+    """One step of Kutta's third-order method on pose kinematics (twists held constant);
+    ``x`` (..., 7), ``V`` (..., 6)."""
     k1 = body_twist_pose_rate(x, V)
     k2 = body_twist_pose_rate(x + 0.5 * h * k1, V)
     k3 = body_twist_pose_rate(x - h * k1 + 2.0 * h * k2, V)
     return x + (h / 6.0) * (k1 + 4.0 * k2 + k3)
 
 
-def run_numpy_loop(
-    K_true: np.ndarray,
-    points_W: np.ndarray,
-    X_WC_initial: np.ndarray,
-    image_bounds: np.ndarray,
-    model: ServoModel,
-    config: ControllerConfig,
-    plan: ImagePlan | None,
-    features_goal: np.ndarray,
-    t_end: float,
-    *,
-    noise_std: float = 0.0,
-    seed: int = 0,
-    image_tolerance: float = 1e-6,
-    hold_time_s: float = 0.2,
-) -> NumpyLoopResult:
-    """Simulate the closed loop with plain numpy (planned if ``plan`` is given, else classical
-    regulation to ``features_goal``)."""
-    T = config.period_s
-    n_steps = int(round(t_end / T)) + 1
-    x = pose_vector_from_matrix(np.asarray(X_WC_initial, float))
-    state = initial_state(model, config)
-    tau, beta_prev = 0.0, 1.0
-    goal = np.asarray(features_goal, float).ravel()
-    zero = np.zeros_like(goal)
-    if plan is not None:
-        ref = plan.reference_at(0.0)
+def _unit_poses(x: np.ndarray) -> np.ndarray:
+    q = x[:, :4] / np.linalg.norm(x[:, :4], axis=1, keepdims=True)
+    return np.concatenate([q, x[:, 4:]], axis=1)
+
+
+def run_numpy_loop(scenarios, model, config, plans, params, t_max: float) -> NumpyLoopResult:
+    """Simulate M tasks with plain numpy (planned if ``plans`` is given, else classical
+    regulation to each scenario's desired image), until every task has ended (stop rule
+    ``params``, :class:`~vsdrake.math.termination.TerminationParams`) or ``t_max`` [s]."""
+    T, M, n = config.period_s, model.num_tasks, model.num_points
+    K_true = np.stack([sc.K_true for sc in scenarios])
+    X_WO = np.stack([sc.X_WO for sc in scenarios])
+    P_W = np.einsum("mij,mnj->mni", X_WO[:, :3, :3], np.stack([sc.points_O for sc in scenarios]))
+    P_W += X_WO[:, None, :3, 3]
+    bounds = np.stack([sc.image_bounds for sc in scenarios])
+    noise = np.array([sc.noise_std for sc in scenarios])
+    seeds = np.array([sc.seed for sc in scenarios])
+    scale = 1.0 / np.minimum(model.K[:, 0, 0], model.K[:, 1, 1])
+    x = np.stack([pose_vector_from_matrix(sc.X_WC_initial) for sc in scenarios])
+    state, term = initial_state(model, config), initial_termination(params)
+    batch = PlanBatch(plans) if plans is not None else None
+    tau, error = np.zeros(M), np.zeros((M, 2 * n))
+    if batch is not None:
+        ref = batch.reference(tau)
         x_d, xd_dot = ref.x_d, ref.xd_dot
+        twist_on = config.noise_std > 0.0
+        V_ref = batch.twist(tau) if twist_on else None
+        duration = np.array([p.duration_s for p in plans])
     else:
-        x_d, xd_dot = goal, zero
-    n = goal.size // 2
-    sizes = {
-        "features": 2 * n,
-        "features_desired": 2 * n,
-        "features_desired_dot": 2 * n,
-        "V": 6,
-        "X": 7,
-        "depth": n,
-        "visible": n,
-        "depth_estimate": n,
-        "plan_phase": 1,
-        "time_scale": 1,
-    }  # the signals the diagram logs
-    logs = {k: np.zeros((n_steps, d)) for k, d in sizes.items()}
-    scale = 1.0 / min(model.K[0, 0], model.K[1, 1])
-    status, quiet_since, k = "", None, 0
+        x_d = np.stack([sc.measurements.p_desired.ravel() for sc in scenarios])
+        xd_dot, V_ref = np.zeros_like(x_d), None
+    n_max = int(round(t_max / T)) + 1
+    logs = {k: np.zeros((n_max, M, d)) for k, d in
+            (("features", 2 * n), ("features_desired", 2 * n), ("V", 6), ("X", 7))}
     wall0 = time.perf_counter()
-    for k in range(n_steps):
+    k = 0
+    for k in range(n_max):
         t = k * T
-        q = x[:4] / np.linalg.norm(x[:4])
-        R_WC = rotation_from_quaternion(q)
-        p_C = (points_W - x[4:]) @ R_WC
+        X = _unit_poses(x)
+        R_WC = rotation_from_quaternion(X[:, :4])
+        p_C = np.einsum("mni,mij->mnj", P_W - X[:, None, 4:], R_WC)
         image = camera_image(K_true, p_C)
-        features = image.ravel()
-        if noise_std > 0.0:
-            features = features + frame_noise(noise_std, seed, k, features.size)
-        visible = visibility(K_true, p_C, image_bounds, image)
+        features = image.reshape(M, -1)
+        if np.any(noise > 0.0):
+            features = features + frame_noise_batch(noise, seeds, k, 2 * n)
+        visible = visibility(K_true, p_C, bounds, image)
+        phase = tau if batch is not None else np.ones(M)
+        term = termination_check(params, term, t, p_C[..., 2], visible * 1.0, phase,
+                                 np.max(np.abs(error), axis=1) * scale)
         logs["features"][k], logs["features_desired"][k] = features, x_d
-        logs["features_desired_dot"][k], logs["V"][k] = xd_dot, state.V_WC_C
-        logs["X"][k], logs["depth"][k], logs["visible"][k] = (
-            np.concatenate([q, x[4:]]),
-            p_C[:, 2],
-            visible,
-        )
-        logs["depth_estimate"][k], logs["plan_phase"][k], logs["time_scale"][k] = (
-            state.depth_estimate,
-            tau if plan is not None else 1.0,
-            state.time_scale,
-        )
-        # the monitor's checks
-        if np.any(p_C[:, 2] <= 0.0) or not np.all(visible):
-            status = "target_lost"
+        logs["V"][k], logs["X"][k] = state.V_WC_C, X
+        run = term.code == RUNNING
+        if not np.any(run):
             break
-        if tau >= 1.0 or plan is None:
-            err = np.max(np.abs(x_d - features)) * scale
-            if k > 0 and err < image_tolerance:
-                quiet_since = t if quiet_since is None else quiet_since
-                if t - quiet_since >= hold_time_s:
-                    break
-            else:
-                quiet_since = None
-        # controller and planner updates (simultaneous, as in the diagram)
-        new_state = servo_step(model, config, state, features, x_d, xd_dot)
-        if plan is not None:
-            tau = 1.0 if plan.duration_s <= 0 else min(1.0, tau + beta_prev * T / plan.duration_s)
-            ref = plan.reference_at(tau)
-            x_d, xd_dot = ref.x_d, ref.xd_dot
-        state, beta_prev = new_state, new_state.time_scale
-        x = rk3_step(x, state.V_WC_C, T)
+        idx = np.flatnonzero(run)
+        sub = servo_step(model.take(idx), config, state.take(idx), features[idx], x_d[idx],
+                         xd_dot[idx], None, None if V_ref is None else V_ref[idx])
+        error[idx] = x_d[idx] - features[idx]
+        if batch is not None:  # the planner advances with the time scale of the last update
+            tau[idx] = np.where(duration[idx] <= 0.0, 1.0, np.minimum(
+                1.0, tau[idx] + state.time_scale[idx] * T / np.where(
+                    duration[idx] > 0.0, duration[idx], 1.0)))
+            ref = batch.reference(tau)
+            x_d = np.where(run[:, None], ref.x_d, x_d)
+            xd_dot = np.where(run[:, None], ref.xd_dot, xd_dot)
+            if V_ref is not None:
+                V_ref = np.where(run[:, None], batch.twist(tau), V_ref)
+        state = state.put(idx, sub)
+        V = np.where(run[:, None], state.V_WC_C, 0.0)
+        x = np.where(run[:, None], rk3_step(x, V, T), x)
+        state = type(state)(**{**state.__dict__, "V_WC_C": V})
     wall = time.perf_counter() - wall0
-    m = k + 1
-    return NumpyLoopResult(
-        np.arange(m) * T,
-        logs["features"][:m],
-        logs["features_desired"][:m],
-        logs["V"][:m],
-        logs["X"][:m],
-        status,
-        m,
-        wall,
-    )
+    out = {key: [] for key in ("t", "features", "features_desired", "V", "X", "status", "steps")}
+    for m in range(M):
+        end = k * T if term.code[m] == RUNNING else float(term.end_time[m])
+        s = int(round(end / T)) + 1
+        out["t"].append(np.arange(s) * T)
+        for key in ("features", "features_desired", "V", "X"):
+            out[key].append(logs[key][:s, m].copy())
+        out["status"].append(end_status(term.code[m]))
+        out["steps"].append(s)
+    return NumpyLoopResult(out["t"], out["features"], out["features_desired"], out["V"],
+                           out["X"], out["status"], out["steps"], wall)
 
 
-def numpy_loop_for(loop, t_end: float) -> NumpyLoopResult:
-    """Run the numpy baseline on the same scenario, plan and controller as a ServoLoop."""
-    sc = loop.scenario
-    P_W = sc.points_O @ sc.X_WO[:3, :3].T + sc.X_WO[:3, 3]
+def numpy_loop_for(loop, options=None) -> NumpyLoopResult:
+    """Run the numpy baseline on the same scenarios, plans, controller and stop rule as a
+    built :class:`~diagrams.servo_loops.ServoLoop` (``options``: its
+    :class:`~vsdrake.sim.run_options.RunOptions`)."""
+    from vsdrake.sim.run_options import RunOptions, stop_rule, task_time_limit
+
+    options = options or RunOptions()
+    cfg, scs = loop.config, loop.scenarios
+    noise = np.array([max(sc.noise_std, cfg.noise_std) for sc in scs])
+    K = np.stack([sc.measurements.K for sc in scs])
+    sigma = noise / np.minimum(K[:, 0, 0], K[:, 1, 1])
+    t_end = np.array([task_time_limit(options, None if loop.plans is None else p.duration_s,
+                                      noise[m] > 0.0)
+                      for m, p in enumerate(loop.plans or [None] * len(scs))])
+    t_end = np.ceil(t_end / cfg.period_s - 1e-9) * cfg.period_s
+    params = stop_rule(options, t_end, sigma, cfg.period_s)
     model = loop.systems["controller"]._model  # the very same model object
-    return run_numpy_loop(
-        sc.K_true,
-        P_W,
-        sc.X_WC_initial,
-        sc.image_bounds,
-        model,
-        loop.config,
-        loop.plan,
-        sc.measurements.p_desired,
-        t_end,
-        noise_std=sc.noise_std,
-        seed=sc.seed,
-    )
+    return run_numpy_loop(scs, model, cfg, loop.plans, params, float(t_end.max()))

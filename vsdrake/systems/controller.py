@@ -1,4 +1,4 @@
-"""The adaptive IBVS controller as a discrete Drake system."""
+"""The adaptive IBVS controller as a discrete Drake system, for M >= 1 tasks."""
 
 from __future__ import annotations
 
@@ -9,13 +9,18 @@ from ..math.servo import ControllerConfig, ServoModel, ServoState, initial_state
 
 __all__ = ["AdaptiveIBVSController"]
 
+# the observer's state per task, packed in one discrete-state vector: (name, size in N)
+_OBSERVER = (("theta_hat", 0, 1), ("rho_hat", 1, 0), ("s_hat", 2, 0), ("zeta", 1, 0),
+             ("zeta_var", 0, 1), ("rest_frames", 0, 1), ("x_prev", 2, 0), ("rls_info", 0, 1))
+
 
 class AdaptiveIBVSController(LeafSystem):
-    """IBVS with on-line depth adaptation, updated at the camera rate.
+    """IBVS with on-line depth adaptation for M tasks, updated at the camera rate.
 
-    Every period it runs :func:`~vsdrake.math.servo.servo_step` and holds the resulting
-    command in discrete state, output with ``DeclareStateOutputPort`` (no direct feedthrough:
-    the visual loop has no algebraic loop).
+    Every period it runs :func:`~vsdrake.math.servo.servo_step` once for all running tasks
+    and holds the resulting commands in discrete state, output with
+    ``DeclareStateOutputPort`` (no direct feedthrough: the visual loop has no algebraic loop).
+    A task whose ``active`` input is 0 is frozen: its state is held and its twist is zero.
 
     .. pydrake_system::
 
@@ -25,41 +30,51 @@ class AdaptiveIBVSController(LeafSystem):
         - features_desired
         - features_desired_dot
         - depth (oracle, optional)
+        - V_desired_scaled (optional)
+        - active (optional)
         output_ports:
         - V_WC_C
         - time_scale
         - depth_estimate
         - feature_error
 
-    - ``features``, ``features_desired``, ``features_desired_dot`` (2N): measured image points,
-      reference points and reference rates, in the image coordinates of K.
-    - ``depth`` (N): true depths [m], read only in the oracle ``depth_mode="true"``.
-    - ``V_WC_C`` (6): commanded camera twist ``[omega; v]`` in the camera frame.
-    - ``time_scale`` (1): ``beta``, the rate at which the reference should advance.
-    - ``depth_estimate`` (N): the depths used in the interaction matrix at the last update [m].
-    - ``feature_error`` (2N): ``x_d - x`` at the last update.
+    Ports are task-major stacks (task 0's block, then task 1's, ...):
+
+    - ``features``, ``features_desired``, ``features_desired_dot`` (M*2N): measured image
+      points, reference points and reference rates ``[u1, v1, ..., uN, vN]`` per task, in the
+      image coordinates of each task's K.
+    - ``depth`` (M*N): true depths [m], read only in the oracle ``depth_mode="true"``.
+    - ``V_desired_scaled`` (M*6): the plans' reference twists (used under image noise).
+    - ``active`` (M): 1 for a running task, 0 for an ended one (unconnected: all run).
+    - ``V_WC_C`` (M*6): commanded camera twists ``[omega; v]`` in each camera frame.
+    - ``time_scale`` (M): ``beta``, the rate at which each reference should advance.
+    - ``depth_estimate`` (M*N): the depths used in the interaction matrix at the last update.
+    - ``feature_error`` (M*2N): ``x_d - x`` at the last update.
 
     Parameters
     ----------
-    model : what the controller knows (initial image, plane normal, K).
-    config : gains, bounds, rate and depth mode (validated at construction).
+    model : what the controller knows (initial images, plane normals, K) for the M tasks.
+    config : gains, bounds, rate and depth mode (validated at construction), shared by all.
     """
 
     def __init__(self, model: ServoModel, config: ControllerConfig):
         super().__init__()
         self._model, self._config = model, config
-        n = model.num_points
+        M, n = model.num_tasks, model.num_points
+        self._M, self._n = M, n
         s0 = initial_state(model, config)
-        self._V = self.DeclareDiscreteState(BasicVector(s0.V_WC_C))
-        self._beta = self.DeclareDiscreteState(BasicVector([s0.time_scale]))
+        self._sizes = [(name, a * n + b) for name, a, b in _OBSERVER]
+        self._V = self.DeclareDiscreteState(BasicVector(s0.V_WC_C.ravel()))
+        self._beta = self.DeclareDiscreteState(BasicVector(s0.time_scale))
         self._obs = self.DeclareDiscreteState(BasicVector(self._pack_observer(s0)))
-        self._depth = self.DeclareDiscreteState(BasicVector(s0.depth_estimate))
-        self._error = self.DeclareDiscreteState(BasicVector(np.zeros(2 * n)))
-        self._features = self.DeclareVectorInputPort("features", 2 * n)
-        self._desired = self.DeclareVectorInputPort("features_desired", 2 * n)
-        self._desired_dot = self.DeclareVectorInputPort("features_desired_dot", 2 * n)
-        self._true_depth = self.DeclareVectorInputPort("depth", n)
-        self._V_ff = self.DeclareVectorInputPort("V_desired_scaled", 6)
+        self._depth = self.DeclareDiscreteState(BasicVector(s0.depth_estimate.ravel()))
+        self._error = self.DeclareDiscreteState(BasicVector(np.zeros(M * 2 * n)))
+        self._features = self.DeclareVectorInputPort("features", M * 2 * n)
+        self._desired = self.DeclareVectorInputPort("features_desired", M * 2 * n)
+        self._desired_dot = self.DeclareVectorInputPort("features_desired_dot", M * 2 * n)
+        self._true_depth = self.DeclareVectorInputPort("depth", M * n)
+        self._V_ff = self.DeclareVectorInputPort("V_desired_scaled", M * 6)
+        self._active = self.DeclareVectorInputPort("active", M)
         self.DeclareStateOutputPort("V_WC_C", self._V)
         self.DeclareStateOutputPort("time_scale", self._beta)
         self.DeclareStateOutputPort("depth_estimate", self._depth)
@@ -70,46 +85,69 @@ class AdaptiveIBVSController(LeafSystem):
     def config(self) -> ControllerConfig:
         return self._config
 
-    @staticmethod
-    def _pack_observer(s: ServoState) -> np.ndarray:
-        return np.concatenate(
-            [[s.theta_hat], s.rho_hat, s.s_hat.ravel(), s.zeta, [s.zeta_var, s.rest_frames],
-             s.x_prev.ravel(), [s.rls_info]]
-        )
+    @property
+    def num_tasks(self) -> int:
+        return self._M
+
+    def _pack_observer(self, s: ServoState) -> np.ndarray:
+        return np.concatenate([np.reshape(getattr(s, name), (self._M, -1))
+                               for name, _ in self._sizes], axis=1).ravel()
 
     def _state(self, context) -> ServoState:
-        n = self._model.num_points
-        obs = context.get_discrete_state(self._obs).value()
+        M, n = self._M, self._n
+        obs = context.get_discrete_state(self._obs).value().reshape(M, -1)
+        parts, i = {}, 0
+        for name, size in self._sizes:
+            parts[name] = obs[:, i: i + size]
+            i += size
         return ServoState(
-            V_WC_C=context.get_discrete_state(self._V).value().copy(),
-            time_scale=context.get_discrete_state(self._beta).GetAtIndex(0),
-            theta_hat=obs[0],
-            rho_hat=obs[1 : 1 + n].copy(),
-            s_hat=obs[1 + n : 1 + 3 * n].reshape(n, 2).copy(),
-            zeta=obs[1 + 3 * n : 1 + 4 * n].copy(),
-            zeta_var=obs[1 + 4 * n],
-            rest_frames=obs[2 + 4 * n],
-            x_prev=obs[3 + 4 * n : 3 + 6 * n].reshape(n, 2).copy(),
-            rls_info=obs[3 + 6 * n],
-            depth_estimate=context.get_discrete_state(self._depth).value().copy(),
+            V_WC_C=context.get_discrete_state(self._V).value().reshape(M, 6),
+            time_scale=context.get_discrete_state(self._beta).value(),
+            theta_hat=parts["theta_hat"][:, 0],
+            rho_hat=parts["rho_hat"],
+            s_hat=parts["s_hat"].reshape(M, n, 2),
+            depth_estimate=context.get_discrete_state(self._depth).value().reshape(M, n),
+            zeta=parts["zeta"],
+            zeta_var=parts["zeta_var"][:, 0],
+            rest_frames=parts["rest_frames"][:, 0],
+            x_prev=parts["x_prev"].reshape(M, n, 2),
+            rls_info=parts["rls_info"][:, 0],
         )
 
     def _update(self, context, discrete_state):
+        M = self._M
+        run = (self._active.Eval(context) > 0.5 if self._active.HasValue(context)
+               else np.ones(M, dtype=bool))
+        if not np.any(run):
+            discrete_state.get_mutable_vector(self._V).SetZero()
+            return
         oracle = self._config.depth_mode == "true"
-        x = self._features.Eval(context)
-        x_d = self._desired.Eval(context)
-        new = servo_step(
-            self._model,
-            self._config,
-            self._state(context),
-            x,
-            x_d,
-            self._desired_dot.Eval(context),
-            self._true_depth.Eval(context) if oracle else None,
-            self._V_ff.Eval(context) if self._V_ff.HasValue(context) else None,
-        )
-        discrete_state.get_mutable_vector(self._V).SetFromVector(new.V_WC_C)
-        discrete_state.get_mutable_vector(self._beta).SetAtIndex(0, new.time_scale)
+        x = self._features.Eval(context).reshape(M, -1)
+        x_d = self._desired.Eval(context).reshape(M, -1)
+        x_dot = self._desired_dot.Eval(context).reshape(M, -1)
+        depth = self._true_depth.Eval(context).reshape(M, -1) if oracle else None
+        V_ff = (self._V_ff.Eval(context).reshape(M, 6) if self._V_ff.HasValue(context)
+                else None)
+        state, model = self._state(context), self._model
+        everyone = bool(np.all(run))
+        if not everyone:  # ended tasks are frozen: only the running ones are computed
+            idx = np.flatnonzero(run)
+            state, model = state.take(idx), model.take(idx)
+            x, x_d, x_dot = x[idx], x_d[idx], x_dot[idx]
+            depth = None if depth is None else depth[idx]
+            V_ff = None if V_ff is None else V_ff[idx]
+        new = servo_step(model, self._config, state, x, x_d, x_dot, depth, V_ff)
+        error = x_d - x
+        if not everyone:
+            full = self._state(context)
+            new = full.put(idx, new)
+            new = ServoState(**{**new.__dict__, "V_WC_C": np.where(run[:, None],
+                                                                   new.V_WC_C, 0.0)})
+            err = context.get_discrete_state(self._error).value().reshape(M, -1).copy()
+            err[idx] = error
+            error = err
+        discrete_state.get_mutable_vector(self._V).SetFromVector(new.V_WC_C.ravel())
+        discrete_state.get_mutable_vector(self._beta).SetFromVector(new.time_scale)
         discrete_state.get_mutable_vector(self._obs).SetFromVector(self._pack_observer(new))
-        discrete_state.get_mutable_vector(self._depth).SetFromVector(new.depth_estimate)
-        discrete_state.get_mutable_vector(self._error).SetFromVector(x_d - x)
+        discrete_state.get_mutable_vector(self._depth).SetFromVector(new.depth_estimate.ravel())
+        discrete_state.get_mutable_vector(self._error).SetFromVector(error.ravel())

@@ -1,0 +1,167 @@
+"""When each task of a closed-loop batch ends, and why (numpy only).
+
+A task ends at the first camera frame where one of these holds (checked in this order):
+
+1. ``BEHIND``: a target point is at or behind the camera (status ``target_lost``);
+2. ``LEFT_IMAGE``: a point left the image, unless the run continues then (``target_lost``);
+3. once its reference has finished (``plan_phase >= 1``, ``t > 0``), the stop rule on the
+   image error ``e`` (max over the points and coordinates, normalised units):
+   ``SETTLED`` when ``e`` has stayed below ``level`` for ``hold`` seconds; under image noise
+   also ``PLATEAU`` when the mean error over the last window is no longer below
+   ``plateau_ratio`` times the window before and below ``plateau_levels * level``;
+4. ``TIME_LIMIT``: its time limit is reached (a normal end).
+
+The state of every task is a row of one array (:class:`TerminationState`), so one call of
+:func:`termination_check` decides a whole batch; nothing is reduced across tasks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["RUNNING", "TIME_LIMIT", "BEHIND", "LEFT_IMAGE", "SETTLED", "PLATEAU",
+           "TerminationParams", "TerminationState", "termination_check", "initial_termination",
+           "end_status", "end_message"]
+
+RUNNING, TIME_LIMIT, BEHIND, LEFT_IMAGE, SETTLED, PLATEAU = range(6)
+
+
+@dataclass(frozen=True)
+class TerminationParams:
+    """The stop rule of M tasks.
+
+    Attributes
+    ----------
+    t_end : (M,) time limits [s]. level : (M,) image-error level [rad] (tolerance plus the
+    noise allowance). hold : (M,) how long the error must stay below ``level`` [s].
+    noisy : (M,) bool, the plateau rule applies (image noise). window : frames per plateau
+    window (>= 1). plateau_ratio, plateau_levels : the plateau rule. window_s : the window [s]
+    (messages). stop_on_leave : a point leaving the image ends the task.
+    """
+
+    t_end: np.ndarray
+    level: np.ndarray
+    hold: np.ndarray
+    noisy: np.ndarray
+    window: int
+    plateau_ratio: float
+    plateau_levels: float
+    window_s: float
+    stop_on_leave: bool = True
+
+    def __deepcopy__(self, memo):  # immutable: Drake's copies of the parameter share it
+        return self
+
+    @property
+    def buffer(self) -> int:
+        """Errors kept per task (two plateau windows, none without noise)."""
+        return 2 * self.window if np.any(self.noisy) else 0
+
+
+@dataclass(frozen=True)
+class TerminationState:
+    """Per task (M rows): ``code`` (a status constant, RUNNING while it runs), ``end_time``
+    [s], ``quiet_since`` [s] (NaN: the error is not below the level), ``detail`` (the lost
+    points' bit mask, or the plateau's last mean), ``detail2`` (the plateau's mean before),
+    ``count`` (errors recorded) and ``errors`` (M, B) the last B errors, oldest first;
+    ``t_checked``: the frame time of the last check [s] (a frame is checked once)."""
+
+    code: np.ndarray
+    end_time: np.ndarray
+    quiet_since: np.ndarray
+    detail: np.ndarray
+    detail2: np.ndarray
+    count: np.ndarray
+    errors: np.ndarray
+    t_checked: float = float("nan")
+
+    def __deepcopy__(self, memo):  # never changed in place (each check makes a new one):
+        return self  # Drake's copies of the abstract state share it
+
+
+def initial_termination(params: TerminationParams) -> TerminationState:
+    """Every task running, nothing recorded."""
+    M = len(params.t_end)
+    z = np.zeros(M)
+    return TerminationState(z, np.full(M, np.nan), np.full(M, np.nan), z, z, z,
+                            np.zeros((M, params.buffer)))
+
+
+def termination_check(params: TerminationParams, state: TerminationState, t: float,
+                      depth: np.ndarray, visible: np.ndarray, phase: np.ndarray,
+                      error: np.ndarray) -> TerminationState:
+    """The state after the camera frame at time ``t`` [s] (the same state if that frame was
+    already checked).
+
+    Parameters
+    ----------
+    depth : (M, N) depths of the points [m]. visible : (M, N) 1 where a point is inside the
+    image. phase : (M,) plan phase in ``[0, 1]`` (1 without a plan). error : (M,) image error
+    [rad] (max over the points and coordinates).
+    """
+    if state.t_checked == t:
+        return state
+    run = state.code == RUNNING
+    code, quiet = state.code.copy(), state.quiet_since.copy()
+    detail, detail2 = state.detail.copy(), state.detail2.copy()
+    count, errors = state.count.copy(), state.errors
+    behind = run & np.any(depth <= 0.0, axis=1)
+    code[behind] = BEHIND
+    left = run & ~behind & np.any(visible < 0.5, axis=1)
+    if not params.stop_on_leave:
+        left[:] = False
+    code[left] = LEFT_IMAGE
+    if np.any(left):
+        bits = (visible < 0.5) * (2.0 ** np.arange(visible.shape[1]))
+        detail[left] = bits[left].sum(axis=1)
+    settling = run & ~behind & ~left & (phase >= 1.0) & (t > 0.0)
+    if np.any(settling):
+        below = settling & (error < params.level)
+        quiet[below] = np.where(np.isnan(quiet[below]), t, quiet[below])
+        quiet[settling & ~below] = np.nan
+        settled = below & (t - quiet >= params.hold - 1e-9)
+        code[settled] = SETTLED
+        record = settling & ~settled & params.noisy
+        if np.any(record):
+            errors = errors.copy()
+            errors[record, :-1] = errors[record, 1:]
+            errors[record, -1] = error[record]
+            count[record] += 1.0
+            w = params.window
+            full = record & (count >= 2 * w)
+            last = errors[:, -w:].mean(axis=1)
+            before = errors[:, -2 * w: -w].mean(axis=1)
+            flat = full & (last >= params.plateau_ratio * before) & (
+                last < params.plateau_levels * params.level)
+            code[flat] = PLATEAU
+            detail[flat], detail2[flat] = last[flat], before[flat]
+    timed = (code == RUNNING) & (t >= params.t_end - 1e-9)
+    code[timed] = TIME_LIMIT
+    end_time = np.where(run & (code != RUNNING), t, state.end_time)
+    return TerminationState(code, end_time, quiet, detail, detail2, count, errors, float(t))
+
+
+def end_status(code: float) -> str:
+    """The result status of an end code: ``target_lost`` or ``""`` (a normal end)."""
+    return "target_lost" if int(code) in (BEHIND, LEFT_IMAGE) else ""
+
+
+def end_message(params: TerminationParams, state: TerminationState, m: int) -> str:
+    """Why task ``m`` ended, in words (``""`` at its time limit or while it runs)."""
+    code, t = int(state.code[m]), float(state.end_time[m])
+    if code == BEHIND:
+        return f"a point went behind the camera at t={t:.3f} s"
+    if code == LEFT_IMAGE:
+        bits = int(state.detail[m])
+        lost = [j for j in range(64) if bits >> j & 1]
+        return f"point(s) {lost} left the image at t={t:.3f} s"
+    if code == SETTLED:
+        return (f"image error below {params.level[m]:.3g} rad since "
+                f"t={state.quiet_since[m]:.3f} s")
+    if code == PLATEAU:
+        return (f"image error no longer decreasing at t={t:.3f} s (mean "
+                f"{state.detail[m]:.3g} rad over the last {params.window_s:g} s, "
+                f"{state.detail2[m]:.3g} before)")
+    return ""
