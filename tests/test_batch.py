@@ -138,7 +138,8 @@ def test_stream_is_written_as_results_come(tmp_path):
     def on_result(done, total, result):
         seen.append((done, total, result["name"], len(lines(stream_path(out)))))
 
-    results = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task, on_result=on_result)
+    results = run_suite(suite, RunConfig(), out, workers=0, task_fn=fake_task, on_result=on_result,
+                        batch=1)  # one task per job (batches: tests/test_batched_runs.py)
     assert seen == [(1, 3, "t0", 1), (2, 3, "t1", 2), (3, 3, "t2", 3)]
     assert [json.loads(s) for s in lines(stream_path(out))] == results
     assert json.loads(out.read_text()) == {"results": results}
@@ -257,6 +258,8 @@ def _start_run(tasks: Path, out: Path, *extra: str) -> subprocess.Popen:
         "--workers",
         "2",
         "-q",
+        "--batch",  # one task per job: the results stream one by one
+        "1",
         *extra,
     ]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -1,7 +1,12 @@
 """Run a task suite in parallel through a ``concurrent.futures.Executor``, streaming results.
 
-:func:`run_suite` is what ``vsdrake run`` executes. Each task is one call of a task function
-(by default :func:`vsdrake.app.runner.run_task`) on a one-task copy of the suite, submitted to
+:func:`run_suite` is what ``vsdrake run`` executes. The tasks are cut into batches
+(:func:`vsdrake.app.batching.plan_jobs`, ``batch=M``: tasks that may share one simulation,
+at most M per batch; the arm, the rendered camera and ``--meshcat`` run one task at a time);
+each batch is one job, a call of a batch function (by default
+:func:`vsdrake.app.runner.run_tasks`) on a copy of the suite holding the batch's tasks, and
+a batch of one is a call of the task function (by default
+:func:`vsdrake.app.runner.run_task`). The jobs are submitted to
 
 * a local :class:`~concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
   (``spawn`` start method: no fork of a process holding Drake or threads), the default;
@@ -11,27 +16,32 @@
 * any executor the caller passes (``executor=``; the caller owns and shuts it down);
 * or, with ``workers=0``, the calling process itself (debugging, profiling).
 
-At most as many tasks as the executor has worker slots are *in flight* (submitted, not yet
-finished) at any time, so in-flight means running, and an interruption loses at most that
-many tasks.
+At most as many jobs as the executor has worker slots are *in flight* (submitted, not yet
+finished) at any time, so in-flight means running, and an interruption loses at most those
+jobs' tasks. The results of a batch arrive together: they are streamed one line each, then
+``on_result`` is called for each with ``n_done`` counting the whole batch (so the stream
+always holds ``n_done`` new lines when it is called).
 
 Results
     A result depends only on ``(task, config)``: the numbers are the same whatever the
-    executor and the number of workers, and the final JSON ``OUT`` (``{"results": [...]}``)
-    is always in task order. Every finished result is appended to the JSON Lines stream
-    :func:`stream_path` (``OUT.jsonl`` for ``OUT.json``) as soon as it is known (flushed and
-    fsync'ed), so an interrupted run or a killed worker loses only the tasks in flight.
+    executor, the number of workers and the batch size, and the final JSON ``OUT``
+    (``{"results": [...]}``) is always in task order. Every finished result is appended to
+    the JSON Lines stream :func:`stream_path` (``OUT.jsonl`` for ``OUT.json``) as soon as it
+    is known (flushed and fsync'ed), so an interrupted run or a killed worker loses only the
+    tasks in flight.
 
 Failures
     A task function that raises gives ``status: error`` with ``"TypeName: message"``; the
     other tasks still run. A failure of the executor itself (the task produced no result)
     gives ``status: error`` and ``executor_error: true``. A local worker process that dies
     (killed, segfault, out of memory) breaks the whole process pool
-    (``BrokenProcessPool``): the tasks that were in flight are **resubmitted once** on a
-    fresh pool, each running *alone* so that a task that kills its worker again is the only
-    one blamed; a task whose worker dies twice is recorded as an executor error. Dask
-    reschedules tasks of a lost worker itself; its ``KilledWorker`` (after
-    ``distributed.scheduler.allowed-failures`` losses) is recorded as an executor error.
+    (``BrokenProcessPool``): the tasks that were in flight (those of a batch too) are
+    **resubmitted once** on a fresh pool, each running *alone* so that a task that kills its
+    worker again is the only one blamed; a task whose worker dies twice is recorded as an
+    executor error. A batch that fails otherwise (its batch function raised, the executor
+    failed it) is retried task by task, each task its own job. Dask reschedules tasks of a
+    lost worker itself; its ``KilledWorker`` (after ``distributed.scheduler.allowed-failures``
+    losses) fails a batch (retried task by task) or is recorded as a task's executor error.
 
 Resume and one writer
     The stream is locked (``flock``) while a run writes it; a second run on the same OUT is
@@ -48,7 +58,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import multiprocessing
 import os
 from collections import deque
@@ -65,6 +74,15 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
 
+from vsdrake.app.batching import (
+    BatchFn,
+    TaskFn,
+    call_batch,
+    call_task,
+    error_result,
+    plan_jobs,
+    resolve_batch_fn,
+)
 from vsdrake.app.runner import RunConfig, run_task
 from vsdrake.app.stream import (
     ResultStream,
@@ -75,20 +93,17 @@ from vsdrake.app.stream import (
     run_settings,
     stream_path,
 )
-from vsdrake.app.workers import init_worker, logged_warnings
+from vsdrake.app.workers import init_worker
 from vsdrake.jsonio import write_json
-from vsdrake.sim.metrics import task_geometry
-from vsdrake.tasks import Task, TaskSuite
+from vsdrake.tasks import TaskSuite
 
 __all__ = [
-    "run_suite", "stream_path", "read_stream", "StreamHasResults", "TaskFn", "ResultCallback",
-    "StartCallback",
+    "run_suite", "stream_path", "read_stream", "StreamHasResults", "TaskFn", "BatchFn",
+    "ResultCallback", "StartCallback",
 ]
 
 log = logging.getLogger(__name__)
 
-#: ``task_fn(suite, task, config) -> result dict``; picklable (a module-level function).
-TaskFn = Callable[[TaskSuite, Task, RunConfig], dict]
 #: ``on_result(n_done, n_total, result)``, called in the calling process for each new result
 #: (``n_total``: the tasks run this time, ``n_done``: those of them finished).
 ResultCallback = Callable[[int, int, dict], None]
@@ -98,36 +113,6 @@ StartCallback = Callable[[int, ResumePlan], None]
 
 class StreamHasResults(ValueError):
     """The stream holds results of an earlier run, and neither resume nor overwrite was asked."""
-
-
-def _error_result(
-    suite: TaskSuite, task: Task, config: RunConfig, message: str, executor_error: bool
-) -> dict:
-    r = {
-        "name": task.name,
-        "method": config.method,
-        "status": "error",
-        "message": message,
-        "converged": False,
-        "wall_time_s": math.nan,
-    }
-    if executor_error:
-        r["executor_error"] = True
-    r.update(task_geometry(task.X_OC_initial, task.X_OC_desired, suite.points_O))
-    return r
-
-
-def _call(task_fn: TaskFn, suite: TaskSuite, task: Task, config: RunConfig) -> dict:
-    """Run one task in a worker; an exception of ``task_fn`` becomes an error result, so any
-    exception that leaves a future is the executor's."""
-    try:
-        with logged_warnings(task.name):
-            result = dict(task_fn(suite, task, config))
-    except Exception as err:  # noqa: BLE001 - recorded; the other tasks still run
-        log.warning("task %s raised: %s: %s", task.name, type(err).__name__, err)
-        return _error_result(suite, task, config, f"{type(err).__name__}: {err}", False)
-    result.setdefault("name", task.name)
-    return result
 
 
 class _InlineExecutor(Executor):
@@ -142,9 +127,9 @@ class _InlineExecutor(Executor):
         return f
 
 
-#: A worker process is replaced after this many tasks: Drake keeps every Python system that
-#: declares event callbacks alive (about 1.3 MB per closed loop), so this bounds the memory of
-#: long batches at the cost of one process start (~0.5 s) per this many tasks.
+#: A worker process is replaced after this many jobs (tasks or batches): Drake keeps every
+#: Python system that declares event callbacks alive (about 1.3 MB per closed loop), so this
+#: bounds the memory of long runs at the cost of one process start (~0.5 s) per this many jobs.
 TASKS_PER_WORKER_PROCESS = 100
 
 
@@ -193,67 +178,86 @@ class _Sink:
         self.stream, self.known, self.fingerprints = stream, known, fingerprints
         self.settings, self.total, self.on_result, self.done = settings, total, on_result, 0
 
-    def add(self, result: dict) -> None:
-        result = dict(result, fingerprint=self.fingerprints[result["name"]],
-                      settings=self.settings)
-        self.known[result["name"]] = self.stream.add(result)  # exactly what a resume reads
-        self.done += 1
-        log.debug("%s: %s", result["name"], result.get("status"))
+    def add(self, *results: dict) -> None:
+        """Stream ``results`` (those of one job), then report each (``n_done``: all of them)."""
+        names = []
+        for result in results:
+            result = dict(result, fingerprint=self.fingerprints[result["name"]],
+                          settings=self.settings)
+            self.known[result["name"]] = self.stream.add(result)  # exactly what a resume reads
+            names.append(result["name"])
+            log.debug("%s: %s", result["name"], result.get("status"))
+        self.done += len(names)
         if self.on_result is not None:
-            self.on_result(self.done, self.total, self.known[result["name"]])
+            for name in names:
+                self.on_result(self.done, self.total, self.known[name])
 
 
 def _schedule(
     suite: TaskSuite,
-    todo: list[int],
+    jobs: list[tuple[int, ...]],
     config: RunConfig,
-    task_fn: TaskFn,
+    fns: tuple[TaskFn, BatchFn],
     sink: _Sink,
     new_executor: Callable[[], Executor] | None,
     executor: Executor,
     slots: int,
 ) -> None:
-    """Run tasks ``todo`` (indices) on ``executor``, at most ``slots`` in flight, recording
-    every outcome in ``sink``; replaces a broken process pool (if ``new_executor``)."""
-    pending, in_flight = deque(todo), {}
+    """Run ``jobs`` (tuples of task indices: one task, or a batch) on ``executor``, at most
+    ``slots`` in flight, recording every task's outcome in ``sink``; replaces a broken process
+    pool (if ``new_executor``). A failed batch is retried as one job per task."""
+    task_fn, batch_fn = fns
+    pending, in_flight = deque(jobs), {}
     deaths: dict[int, int] = {}  # task index -> worker deaths while it was in flight
     idle_breaks = 0  # consecutive pool breaks with no task in flight
     tasks = suite.tasks
 
-    def submit(i: int) -> None:
-        one = replace(suite, tasks=(tasks[i],))
-        in_flight[executor.submit(_call, task_fn, one, tasks[i], config)] = i
+    def died(job) -> bool:  # a job of a task whose worker died runs alone (never a batch)
+        return any(deaths.get(i) for i in job)
 
-    def harvest(futures) -> list[int]:
+    def submit(job: tuple[int, ...]) -> None:
+        part = replace(suite, tasks=tuple(tasks[i] for i in job))
+        if len(job) == 1:
+            f = executor.submit(call_task, task_fn, part, tasks[job[0]], config)
+        else:
+            f = executor.submit(call_batch, batch_fn, part, part.tasks, config)
+        in_flight[f] = job
+
+    def harvest(futures) -> list[tuple[int, ...]]:
         broken = []
-        for f in sorted(futures, key=in_flight.__getitem__):
-            i = in_flight.pop(f)
+        for f in sorted(futures, key=lambda f: in_flight[f][0]):
+            job = in_flight.pop(f)
             err = CancelledError("the future was cancelled") if f.cancelled() else f.exception()
             if err is None:
-                sink.add(f.result())
+                sink.add(*([f.result()] if len(job) == 1 else f.result()))
             elif isinstance(err, BrokenProcessPool):
-                broken.append(i)
+                broken.append(job)
+            elif isinstance(err, Exception) and len(job) > 1:
+                log.warning("a batch of %d task(s) (%s ...) failed: %s: %s; retrying its "
+                            "tasks one by one", len(job), tasks[job[0]].name,
+                            type(err).__name__, err)
+                pending.extendleft((i,) for i in reversed(job))
             elif isinstance(err, Exception):
                 msg = f"executor failed: {type(err).__name__}: {err}"
-                log.warning("task %s: %s", tasks[i].name, msg)
-                sink.add(_error_result(suite, tasks[i], config, msg, True))
+                log.warning("task %s: %s", tasks[job[0]].name, msg)
+                sink.add(error_result(suite, tasks[job[0]], config, msg, True))
             else:  # KeyboardInterrupt or SystemExit inside a worker
                 raise err
         return broken
 
     try:
         while pending or in_flight:
-            alone = any(deaths.get(i) for i in in_flight.values())
+            alone = any(died(job) for job in in_flight.values())
             submit_failed = False
             while pending and len(in_flight) < slots and not alone:
-                if deaths.get(pending[0]) and in_flight:
+                if died(pending[0]) and in_flight:
                     break  # a task whose worker died runs alone
-                i = pending.popleft()
-                alone = bool(deaths.get(i))
+                job = pending.popleft()
+                alone = died(job)
                 try:
-                    submit(i)
+                    submit(job)
                 except BrokenProcessPool:
-                    pending.appendleft(i)
+                    pending.appendleft(job)
                     submit_failed = True
                     break
             done = wait(in_flight, return_when=FIRST_COMPLETED)[0] if in_flight else set()
@@ -263,7 +267,7 @@ def _schedule(
             broken += harvest(wait(in_flight)[0])  # all of them fail once the pool breaks
             idle_breaks = 0 if broken else idle_breaks + 1
             retry = 0
-            for i in sorted(broken, reverse=True):
+            for i in sorted((i for job in broken for i in job), reverse=True):
                 deaths[i] = deaths.get(i, 0) + 1
                 if deaths[i] >= 2 or new_executor is None:
                     msg = (
@@ -272,14 +276,15 @@ def _schedule(
                         "crashed or out of memory"
                     )
                     log.warning("task %s: %s", tasks[i].name, msg)
-                    sink.add(_error_result(suite, tasks[i], config, msg, True))
+                    sink.add(error_result(suite, tasks[i], config, msg, True))
                 else:
-                    pending.appendleft(i)
+                    pending.appendleft((i,))
                     retry += 1
             if new_executor is None or idle_breaks >= 3:
-                for i in pending:
-                    msg = "executor failed: the process pool broke (BrokenProcessPool)"
-                    sink.add(_error_result(suite, tasks[i], config, msg, True))
+                for job in pending:
+                    for i in job:
+                        msg = "executor failed: the process pool broke (BrokenProcessPool)"
+                        sink.add(error_result(suite, tasks[i], config, msg, True))
                 return
             log.warning(
                 "a worker process died; resubmitting %d task(s) on a fresh pool, each alone", retry
@@ -309,6 +314,8 @@ def run_suite(
     task_fn: TaskFn = run_task,
     on_result: ResultCallback | None = None,
     on_start: StartCallback | None = None,
+    batch: int | None = None,
+    batch_fn: BatchFn | None = None,
 ) -> list[dict]:
     """Run every task of ``suite``; write ``OUT.jsonl`` as results come and ``OUT`` at the end.
 
@@ -326,10 +333,19 @@ def run_suite(
     overwrite : without ``resume``, empty a stream that holds results (otherwise refused).
     executor : a ``concurrent.futures.Executor`` to use instead (not shut down here; a
         broken one is not replaced).
-    max_in_flight : tasks submitted at once (default: the executor's worker slots).
-    task_fn : picklable ``task_fn(suite, task, config) -> dict`` (default :func:`run_task`).
-    on_result : called as ``on_result(n_done, n_total, result)`` for each new result.
+    max_in_flight : jobs (tasks or batches) submitted at once (default: the executor's
+        worker slots).
+    task_fn : picklable ``task_fn(suite, task, config) -> dict`` (default :func:`run_task`),
+        for the jobs of one task.
+    on_result : called as ``on_result(n_done, n_total, result)`` for each new result (the
+        results of a batch come together: ``n_done`` counts all of them).
     on_start : called as ``on_start(len(suite), resume_plan)`` before the first task runs.
+    batch : largest batch (>= 1; 1: every task alone); None: ``min(256, ceil(tasks to run /
+        slots))`` (:func:`vsdrake.app.batching.plan_jobs`). Not part of the fingerprints:
+        a result does not depend on it.
+    batch_fn : picklable ``batch_fn(suite, tasks, config) -> [dict, ...]`` for the jobs of
+        several tasks (default: :func:`~vsdrake.app.runner.run_tasks` with the default
+        ``task_fn``, else ``task_fn`` on each task in turn).
 
     Returns
     -------
@@ -339,7 +355,8 @@ def run_suite(
     Raises
     ------
     ValueError
-        ``workers < 0``; ``--out`` ending in ``.jsonl``; :class:`StreamHasResults`.
+        ``workers < 0``; ``batch < 1``; ``--out`` ending in ``.jsonl``;
+        :class:`StreamHasResults`.
     vsdrake.app.stream.StreamBusy
         Another process is writing the same stream.
     """
@@ -347,6 +364,9 @@ def run_suite(
         raise ValueError(f"workers must be >= 0, got {workers}")
     if max_in_flight is not None and max_in_flight < 1:
         raise ValueError(f"max_in_flight must be >= 1, got {max_in_flight}")
+    if batch is not None and (isinstance(batch, bool) or int(batch) != batch or batch < 1):
+        raise ValueError(f"--batch must be an integer >= 1, got {batch}")
+    fns = (task_fn, resolve_batch_fn(task_fn, batch_fn))
     out = Path(out)
     with ResultStream(stream_path(out)) as stream:
         found = stream.read()
@@ -383,7 +403,11 @@ def run_suite(
                 else:
                     new = lambda: _process_pool(workers)  # noqa: E731
                     ex, slots = new(), workers
-                _schedule(suite, todo, config, task_fn, sink, new, ex, max_in_flight or slots)
+                slots = max_in_flight or slots
+                jobs = plan_jobs(suite, todo, config, batch, slots)
+                log.info("%d task(s) in %d job(s), batches of up to %d", len(todo), len(jobs),
+                         max(map(len, jobs)))
+                _schedule(suite, jobs, config, fns, sink, new, ex, slots)
         results = [sink.known[name] for name in suite.names]
         write_json(out, {"results": results})
     return results

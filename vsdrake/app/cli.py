@@ -88,6 +88,19 @@ def add_controller_arguments(p: argparse.ArgumentParser, calibration: bool = Tru
                         "K's image units (one number: the same for u and v)")
 
 
+#: The help of ``--batch`` (``run`` and ``sweep``).
+BATCH_HELP = ("tasks simulated together, at most M per batch (one job on a worker; its results "
+              "arrive together; a batch that fails is retried task by task). Default: "
+              "min(256, ceil(tasks to run / workers)) for the free-flying pinhole camera; always "
+              "1 with --plant arm, --camera rendered or --meshcat. Results do not depend on it "
+              "(--resume ignores it)")
+
+
+def add_batch_argument(p: argparse.ArgumentParser) -> None:
+    """``--batch M`` of ``run`` and ``sweep``."""
+    p.add_argument("--batch", type=int, default=None, metavar="M", help=BATCH_HELP)
+
+
 def config_from_args(args, method: str = "planned") -> RunConfig:
     """Build a :class:`RunConfig` from parsed (and validated) arguments."""
     ctrl = ControllerConfig(
@@ -185,6 +198,7 @@ def check_run_outputs(args) -> None:
 
 def cmd_run(args) -> int:
     from vsdrake.app.batch import run_suite
+    from vsdrake.app.batching import batch_note
     from vsdrake.app.progress import Progress, summary_lines
     from vsdrake.app.stream import stream_path
 
@@ -209,11 +223,14 @@ def cmd_run(args) -> int:
     workers = args.workers
     if workers is None:  # local processes by default: one per core, at most one per task
         workers = max(1, min(os.cpu_count() or 1, len(suite.tasks)))
+    note = batch_note(config, args.batch)
+    if note:
+        print(f"vsdrake run: note: {note}", file=sys.stderr)
     try:
         results = run_suite(suite, config, args.out, workers=workers,
                             scheduler=args.scheduler, resume=args.resume,
                             overwrite=args.overwrite, on_start=progress.start,
-                            on_result=progress.result)
+                            on_result=progress.result, batch=args.batch)
     except ImportError as err:  # no dask
         print(f"vsdrake run: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -275,6 +292,7 @@ def add_run_parser(sub) -> None:
     r.add_argument("--scheduler", default=None,
                    help="Dask scheduler address, e.g. tcp://host:8786 (needs vsdrake[dask]); "
                         "--workers is then ignored")
+    add_batch_argument(r)
     r.add_argument("--resume", action="store_true",
                    help="keep the results in OUT.jsonl made by the same task content and "
                         "settings; run the others (it says how many and why)")

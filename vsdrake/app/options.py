@@ -99,6 +99,7 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--settle-time": NON_NEGATIVE,
     "--max-time": POSITIVE,
     "--workers": COUNT,
+    "--batch": Bound(lo=1.0, integer=True),
     "--frame-every": Bound(lo=1.0, integer=True),
     "--settle-window": POSITIVE,
     "--settle-sigma": POSITIVE,
@@ -124,6 +125,8 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--sim-time": POSITIVE,
     "--throughput-tasks": COUNT,
     "--render-frames": COUNT,
+    "--suite-tasks": COUNT,
+    "--batch-sizes": Bound(lo=1.0, integer=True),
 }
 
 

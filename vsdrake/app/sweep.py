@@ -168,7 +168,7 @@ def sweep_table(rows: list[dict], in_px: bool) -> str:
 
 def run_sweep(suite: TaskSuite, base: RunConfig, grid: SweepGrid, out: str | os.PathLike, *,
               workers: int = 1, scheduler: str | None = None, resume: bool = False,
-              on_result=None, on_point=None) -> dict:
+              on_result=None, on_point=None, batch: int | None = None) -> dict:
     """Run every grid point on ``suite`` and write the table, summary and plot into ``out``.
 
     Parameters
@@ -176,7 +176,8 @@ def run_sweep(suite: TaskSuite, base: RunConfig, grid: SweepGrid, out: str | os.
     suite : the tasks. base : run settings shared by every point (its method, noise and
         calibration errors are replaced by the grid's).
     grid : the :class:`SweepGrid`. out : output directory.
-    workers, scheduler, resume : as for :func:`~vsdrake.app.batch.run_suite`.
+    workers, scheduler, resume, batch : as for :func:`~vsdrake.app.batch.run_suite` (each
+        point's tasks in batches of at most ``batch``).
     on_result : ``on_result(n_done, n_total, result)`` per finished task.
     on_point : ``on_point(label, summary)`` after each grid point.
 
@@ -198,7 +199,7 @@ def run_sweep(suite: TaskSuite, base: RunConfig, grid: SweepGrid, out: str | os.
         label = point_label(method, noise, focal, pp, grid.noise_in_px)
         path = out / "runs" / f"{label}.json"
         results = run_suite(suite, config, path, workers=workers, scheduler=scheduler,
-                            resume=resume, on_result=on_result)
+                            resume=resume, on_result=on_result, batch=batch)
         summary = summarize_point(results, grid.within)
         rows.append({"method": method, "noise": noise, "focal_error": focal,
                      "principal_point_error": pp, "results": str(path), "summary": summary})
@@ -277,7 +278,8 @@ def cmd_sweep(args, cli) -> int:
 
     try:
         out = run_sweep(suite, base, grid, args.out, workers=workers, scheduler=args.scheduler,
-                        resume=args.resume, on_point=None if args.quiet else point)
+                        resume=args.resume, on_point=None if args.quiet else point,
+                        batch=args.batch)
     except (ImportError, OSError) as err:
         print(f"vsdrake sweep: error: {err}", file=sys.stderr)
         return 2
@@ -323,6 +325,7 @@ def add_parser(sub, cli) -> None:
     p.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: one per core; 0: in this process)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address")
+    cli.add_batch_argument(p)
     p.add_argument("--resume", action="store_true",
                    help="keep the results already streamed; run only the missing tasks")
     p.add_argument("-q", "--quiet", action="store_true", help="no line per grid point")
