@@ -7,6 +7,10 @@ counts per status — as one bar redrawn in place on a terminal (refreshed every
 elapsed time moves before the first task ends), or as one plain line per task when the output
 is piped. ``quiet``: the start line of a resume only, nothing per task. :func:`summary_lines`
 are the lines printed at the end.
+
+The results of a batch arrive together: ``n_done`` of ``on_result`` then counts the whole
+batch while its results are shown one by one; the shown count is the results received, the
+ETA uses ``n_done`` (so it is right from the batch's first result on).
 """
 
 from __future__ import annotations
@@ -45,7 +49,8 @@ class Progress:
         self.quiet, self.clock = quiet, clock
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)()) if tty is None else tty
         self.counts: Counter = Counter()
-        self.done = self.total = 0
+        self.done = self.total = 0  # finished (for the ETA), to run
+        self.shown = 0  # results received
         self.t0 = clock()
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -70,13 +75,14 @@ class Progress:
         """``on_result(n_done, n_total, result)``."""
         with self._lock:
             self.done, self.total = done, total
+            self.shown += 1
             self.counts[str(result.get("status"))] += 1
         if self.quiet:
             return
         if self.tty:
             self._draw()
         else:
-            self._write(f"[{done}/{total}] {result.get('name')}: {result.get('status')} | "
+            self._write(f"[{self.shown}/{total}] {result.get('name')}: {result.get('status')} | "
                         f"{self._stats()}\n")
 
     def close(self) -> None:
@@ -100,9 +106,9 @@ class Progress:
 
     def _draw(self) -> None:
         with self._lock:
-            filled = BAR_WIDTH * self.done // max(self.total, 1)
+            filled = BAR_WIDTH * self.shown // max(self.total, 1)
             bar = "#" * filled + "-" * (BAR_WIDTH - filled)
-            line = f"[{bar}] {self.done}/{self.total} | {self._stats()}"
+            line = f"[{bar}] {self.shown}/{self.total} | {self._stats()}"
         self._write("\r" + line + "\x1b[K")
 
     def _tick(self) -> None:
