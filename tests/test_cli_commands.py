@@ -100,8 +100,15 @@ def test_on_leave_image_continue(tmp_path):
 def test_bench_command(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", "--out", str(out), "--repeats", "1", "--sim-time", "0.4",
-                 "--samples", "20"]) == 0
+                 "--samples", "20", "--batch-sizes", "1,10", "--suite-tasks", "2",
+                 "--workers", "0"]) == 0
     result = json.loads(out.read_text())
+    for method in ("planned", "classical"):  # batched figures: tests/test_bench_batch.py
+        one, ten = result["batched_loops"][method]["1"], result["batched_loops"][method]["10"]
+        assert one["drake_us_per_task_step"] > 0 and one["numpy_us_per_task_step"] > 0
+        assert "drake_unavailable" in ten and "drake_us_per_task_step" not in ten
+    suite = result["suite_end_to_end"]
+    assert suite["tasks"] == 2 and suite["wall_time_s"] > 0
     keys = [k for k, v in result.items() if isinstance(v, dict) and "drake_us_per_step" in v]
     assert sorted(keys) == sorted(f"{m}_{p}" for m in ("planned", "classical")
                                   for p in ("python_kinematics", "cxx_kinematics"))

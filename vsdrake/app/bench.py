@@ -1,5 +1,7 @@
 """``vsdrake bench``: the cost per control step of the Drake closed loop against a plain
-numpy loop of the same method, and the planner's cost per plan, measured in one run.
+numpy loop of the same method, and the planner's cost per plan, measured in one run; with
+the batched figures of :mod:`vsdrake.app.bench_batch` (per task-step at M = 1, 10, 100,
+1000 tasks per loop, and a random suite end to end).
 
 Timings on shared machines are noisy: every figure is the median of several repetitions,
 and the ratios compare numbers measured in the same run, interleaved.
@@ -15,6 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from vsdrake.app.bench_batch import (
+    BATCH_SIZES,
+    batched_loop_figures,
+    format_batched,
+    suite_wall_time,
+)
 from vsdrake.jsonio import write_json
 from vsdrake.math.servo import ControllerConfig
 from vsdrake.sim.simulate import RunOptions, simulate
@@ -114,23 +122,6 @@ def _loop_costs(build, scenario, config, t_end, repeats, factory):
     return drake, numpy_
 
 
-def _throughput(n_tasks: int, workers: int, method: str) -> dict:
-    import tempfile
-
-    from vsdrake.app.batch import run_suite
-    from vsdrake.app.runner import RunConfig
-    from vsdrake.tasks.suites import random_suite
-
-    suite = random_suite(n_tasks, seed=0)
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        results = run_suite(suite, RunConfig(method=method), Path(tmp) / "r.json",
-                            workers=workers)
-        wall = time.perf_counter() - t0
-    return {"tasks": n_tasks, "workers": workers, "wall_time_s": wall,
-            "converged": sum(r["status"] == "converged" for r in results)}
-
-
 def _render_cost(frames: int) -> dict:
     """Render + detection time per 800x800 frame (f = 800 px, 0.2 m target at ~1 m, the
     camera moving and rolling between frames so that every frame is rendered anew)."""
@@ -160,8 +151,9 @@ def _render_cost(frames: int) -> dict:
 
 
 def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float = 8.0,
-              samples: int = 1000, task: str = "paper_sim1", throughput_tasks: int = 0,
-              workers: int = 2, render_frames: int = 60) -> dict:
+              samples: int = 1000, task: str = "paper_sim1", throughput_tasks: int | None = None,
+              workers: int = 2, render_frames: int = 60, batch_sizes=BATCH_SIZES,
+              suite_tasks: int = 1000) -> dict:
     """Measure and return (and write to ``out`` as JSON) the benchmark figures.
 
     Parameters
@@ -171,8 +163,11 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
     t_end : simulated seconds per closed-loop run (the early stop is disabled).
     samples : plan samples for the planner figure.
     task : built-in paper task to use.
-    throughput_tasks : if > 0, also time ``vsdrake run`` (planned) on a random suite of this
-        many tasks with ``workers`` processes.
+    throughput_tasks : the old name of ``suite_tasks`` (if given, it wins).
+    workers : worker processes of the suite figure.
+    batch_sizes : tasks per loop of the batched figures (``batched_loops``; empty: skip).
+    suite_tasks : if > 0, the wall time of ``vsdrake run`` (planned, default batches) of a
+        random suite of this many tasks with ``workers`` processes (``suite_end_to_end``).
     render_frames : if > 0, the rendered camera's render + detection time per 800x800 frame
         over this many frames (``render_camera``; target <= 40 ms median).
     """
@@ -203,8 +198,11 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
             result["render_camera"] = _render_cost(render_frames)
         except RuntimeError as err:  # this machine cannot render
             result["render_camera"] = {"unavailable": str(err)}
-    if throughput_tasks > 0:
-        result["throughput_planned"] = _throughput(throughput_tasks, workers, "planned")
+    if batch_sizes:
+        result["batched_loops"] = batched_loop_figures(batch_sizes, repeats=repeats, t_end=t_end)
+    n_suite = suite_tasks if throughput_tasks is None else throughput_tasks
+    if n_suite > 0:
+        result["suite_end_to_end"] = suite_wall_time(n_suite, workers, "planned")
     if out is not None:
         write_json(out, result)
     return result
@@ -231,8 +229,5 @@ def format_bench(result: dict) -> str:
                      f"{r['detect_ms_median']:.1f}; {r['frames']} frames; target <= 40 ms)")
     elif r:
         lines.append(f"rendered camera: {r['unavailable']}")
-    if "throughput_planned" in result:
-        r = result["throughput_planned"]
-        lines.append(f"throughput: {r['tasks']} random tasks (planned) in {r['wall_time_s']:.1f} s "
-                     f"with {r['workers']} workers, {r['converged']} converged")
+    lines += format_batched(result.get("batched_loops"), result.get("suite_end_to_end"))
     return "\n".join(lines)

@@ -54,9 +54,11 @@ def cmd_bench(args) -> int:
     from vsdrake.app.bench import format_bench, run_bench
 
     check_output_file(args.out, "--out")
+    sizes = [int(float(x)) for x in args.batch_sizes.split(",") if x.strip()]
     result = run_bench(args.out, repeats=args.repeats, t_end=args.sim_time,
                        samples=args.samples, throughput_tasks=args.throughput_tasks,
-                       workers=args.workers, render_frames=args.render_frames)
+                       workers=args.workers, render_frames=args.render_frames,
+                       batch_sizes=sizes, suite_tasks=args.suite_tasks)
     print(format_bench(result))
     print(f"wrote {args.out}")
     return EXIT_OK
@@ -69,9 +71,18 @@ def add_bench_parser(sub) -> None:
     b.add_argument("--repeats", type=int, default=7, help="repetitions per figure")
     b.add_argument("--sim-time", type=float, default=8.0, help="simulated seconds per loop run")
     b.add_argument("--samples", type=int, default=1000, help="plan samples for the planner cost")
-    b.add_argument("--throughput-tasks", type=int, default=0,
-                   help="also time `run` on a random suite of this many tasks (0: skip)")
-    b.add_argument("--workers", type=int, default=2, help="workers for the throughput figure")
+    b.add_argument("--batch-sizes", default="1,10,100,1000", metavar="M1,M2,...",
+                   help="tasks per closed loop of the batched figures: us per task-step of "
+                        "the Drake and numpy loops, planned and classical (default "
+                        "%(default)s; a size the batched loop cannot run yet is reported as "
+                        "unavailable)")
+    b.add_argument("--suite-tasks", type=int, default=1000,
+                   help="wall time of `run` (planned, --workers, default --batch) on a random "
+                        "suite of this many tasks (default %(default)s; 0: skip)")
+    b.add_argument("--throughput-tasks", type=int, default=None,
+                   help="the old name of --suite-tasks")
+    b.add_argument("--workers", type=int, default=2,
+                   help="workers for the suite figure (default %(default)s)")
     b.add_argument("--render-frames", type=int, default=60,
                    help="frames for the rendered camera's render + detect figure (0: skip)")
     b.set_defaults(func=cmd_bench)

@@ -1,0 +1,56 @@
+"""The batched figures of `vsdrake bench` (vsdrake.app.bench_batch): medians, ratios,
+unavailable loops reported as such, the M = 1 hooks measuring the single-task loops."""
+
+from __future__ import annotations
+
+import pytest
+
+from vsdrake.app.bench_batch import (
+    batched_drake_loop_cost,
+    batched_loop_figures,
+    batched_numpy_loop_cost,
+    format_batched,
+)
+
+
+class Costs:
+    """Scripted loop costs: ``values[(kind, method, M)]`` popped per call; M >= 100 for numpy
+    is not implemented."""
+
+    def __init__(self, values):
+        self.values, self.calls = {k: list(v) for k, v in values.items()}, []
+
+    def cost(self, kind):
+        def f(method, M, *, t_end):
+            self.calls.append((kind, method, M, t_end))
+            if kind == "numpy" and M >= 100:
+                raise NotImplementedError("no batched numpy loop")
+            return self.values[(kind, method, M)].pop(0)
+        return f
+
+
+def test_figures_are_interleaved_medians_with_median_ratios_and_unavailable_loops():
+    c = Costs({("drake", "planned", 1): [5e-4, 3e-4, 4e-4],
+               ("numpy", "planned", 1): [2e-4, 1e-4, 4e-4],
+               ("drake", "planned", 100): [2e-5, 1e-5, 3e-5]})
+    out = batched_loop_figures((1, 100), ("planned",), repeats=3, t_end=2.0,
+                               drake_cost=c.cost("drake"), numpy_cost=c.cost("numpy"))
+    one, hundred = out["planned"]["1"], out["planned"]["100"]
+    assert one["drake_us_per_task_step"] == pytest.approx(400.0)
+    assert one["numpy_us_per_task_step"] == pytest.approx(200.0)
+    assert one["ratio_drake_over_numpy"] == pytest.approx(2.5)  # median of 2.5, 3, 1
+    assert hundred["drake_us_per_task_step"] == pytest.approx(20.0)
+    assert hundred["numpy_unavailable"] == "no batched numpy loop"
+    assert "numpy_us_per_task_step" not in hundred and "ratio_drake_over_numpy" not in hundred
+    assert c.calls[:2] == [("drake", "planned", 1, 2.0), ("numpy", "planned", 1, 2.0)]
+    assert c.calls.count(("numpy", "planned", 100, 2.0)) == 1  # not asked again
+    text = "\n".join(format_batched(out, None))
+    assert "-: no batched numpy loop" in text and "2.50" in text
+
+
+def test_the_hooks_measure_one_task_and_refuse_batches_until_they_exist():
+    for method in ("planned", "classical"):
+        for hook in (batched_drake_loop_cost, batched_numpy_loop_cost):
+            assert 0.0 < hook(method, 1, t_end=0.3) < 1.0
+            with pytest.raises(NotImplementedError, match="M = 10"):
+                hook(method, 10, t_end=0.3)
