@@ -54,3 +54,13 @@ def test_the_hooks_measure_one_task_and_refuse_batches_until_they_exist():
             assert 0.0 < hook(method, 1, t_end=0.3) < 1.0
             with pytest.raises(NotImplementedError, match="M = 10"):
                 hook(method, 10, t_end=0.3)
+
+
+@pytest.mark.parametrize("bad", [["--batch-sizes", "0,10"], ["--batch-sizes", "1,x"],
+                                 ["--batch-sizes", "2.5"], ["--suite-tasks", "-1"]])
+def test_bench_refuses_bad_batch_sizes_and_suite_tasks(tmp_path, capsys, bad):
+    from vsdrake.app.cli import main
+
+    out = tmp_path / "b.json"
+    assert main(["bench", "--out", str(out), *bad]) == 2
+    assert bad[0] in capsys.readouterr().err and not out.exists()

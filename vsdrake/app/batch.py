@@ -127,18 +127,21 @@ class _InlineExecutor(Executor):
         return f
 
 
-#: A worker process is replaced after this many jobs (tasks or batches): Drake keeps every
-#: Python system that declares event callbacks alive (about 1.3 MB per closed loop), so this
-#: bounds the memory of long runs at the cost of one process start (~0.5 s) per this many jobs.
+#: A worker process is replaced after about this many tasks (after one job if its batches are
+#: larger): Drake keeps every Python system that declares event callbacks alive (about 1.3 MB
+#: per closed loop), so this bounds the memory of long runs at the cost of one process start
+#: (~0.5 s) per this many tasks.
 TASKS_PER_WORKER_PROCESS = 100
 
 
-def _process_pool(workers: int) -> ProcessPoolExecutor:
-    """Spawned workers that die with this process (:func:`vsdrake.app.workers.init_worker`)."""
+def _process_pool(workers: int, jobs_per_child: int = TASKS_PER_WORKER_PROCESS
+                  ) -> ProcessPoolExecutor:
+    """Spawned workers that die with this process (:func:`vsdrake.app.workers.init_worker`),
+    each replaced after ``jobs_per_child`` jobs."""
     return ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
-        max_tasks_per_child=TASKS_PER_WORKER_PROCESS,
+        max_tasks_per_child=jobs_per_child,
         initializer=init_worker,
         initargs=(os.getpid(), logging.getLogger("vsdrake").getEffectiveLevel()),
     )
@@ -392,7 +395,7 @@ def run_suite(
                      on_result)
         if todo:
             with contextlib.ExitStack() as stack:
-                new = None
+                new, ex, slots = None, None, workers
                 if executor is not None:
                     ex = executor
                     slots = getattr(executor, "_max_workers", None) or os.cpu_count() or 1
@@ -400,13 +403,15 @@ def run_suite(
                     ex, slots = stack.enter_context(_dask_executor(scheduler))
                 elif workers == 0:
                     ex, slots = _InlineExecutor(), 1
-                else:
-                    new = lambda: _process_pool(workers)  # noqa: E731
-                    ex, slots = new(), workers
                 slots = max_in_flight or slots
                 jobs = plan_jobs(suite, todo, config, batch, slots)
+                largest = max(map(len, jobs))
                 log.info("%d task(s) in %d job(s), batches of up to %d", len(todo), len(jobs),
-                         max(map(len, jobs)))
+                         largest)
+                if ex is None:  # local processes, each replaced after ~100 tasks
+                    per_child = max(1, TASKS_PER_WORKER_PROCESS // largest)
+                    new = lambda: _process_pool(workers, per_child)  # noqa: E731
+                    ex = new()
                 _schedule(suite, jobs, config, fns, sink, new, ex, slots)
         results = [sink.known[name] for name in suite.names]
         write_json(out, {"results": results})
