@@ -270,3 +270,18 @@ def test_cli_says_when_batch_has_no_effect(tmp_path, capsys, monkeypatch):
     assert main([*argv, "--batch", "4"]) == 0 and main(argv) == 0
     assert "runs alone" not in capsys.readouterr().err
     assert asked == [4, 4, None]
+
+
+def test_sweep_runs_every_grid_point_in_batches(tmp_path, monkeypatch):
+    import vsdrake.app.sweep as sweep
+
+    def stub_run_suite(suite, config, out, **kw):
+        return run_suite(suite, config, out, **dict(kw, workers=0, task_fn=task_stub,
+                                                     batch_fn=batch_stub))
+
+    monkeypatch.setattr(sweep, "run_suite", stub_run_suite)
+    _clear()
+    grid = sweep.SweepGrid(["planned", "classical"], [0.0], noise_in_px=False)
+    out = sweep.run_sweep(fake_suite(3), RunConfig(), grid, tmp_path / "sw", batch=2)
+    assert BATCHES == [("t0", "t1")] * 2 and CALLS == ["t0", "t1", "t2"] * 2
+    assert [r["summary"]["tasks"] for r in out["rows"]] == [3, 3]
