@@ -17,7 +17,7 @@ from vsdrake.app.batch import run_suite, stream_path
 from vsdrake.app.batching import batch_note, default_batch_size, plan_jobs
 from vsdrake.app.cli import main
 from vsdrake.app.progress import Progress
-from vsdrake.app.runner import RunConfig, batchable
+from vsdrake.app.runner import RunConfig, batchable, with_overrides
 from vsdrake.app.stream import ResumePlan
 from vsdrake.tasks import save_tasks
 from vsdrake.tasks.builtin import builtin_suite
@@ -76,8 +76,12 @@ def test_batch_key_shares_points_and_controller_and_is_none_for_lone_runs():
     suite = fake_suite(2)
     task = suite.tasks[0]
     key = batchable(suite, task, RunConfig())
-    assert key == (len(suite.points_O), 0.0)
+    assert key == (len(suite.points_O), RunConfig().controller)
+    assert key == batchable(suite, suite.tasks[1], RunConfig())
     assert batchable(suite, task, RunConfig(noise_std=1e-3)) != key
+    assert batchable(suite, task, with_overrides(RunConfig(), gain=3.0)) != key
+    noisy_px = RunConfig(noise_px=0.5)  # the camera has no pixel_size: runs alone (and fails)
+    assert batchable(suite, task, noisy_px) is None
     for config in (RunConfig(plant="arm"), RunConfig(camera="rendered"),
                    RunConfig(meshcat="replay.html")):
         assert batchable(suite, task, config) is None

@@ -318,13 +318,14 @@ def run_tasks(suite: TaskSuite, tasks: Sequence[Task], config: RunConfig) -> lis
 
 
 def batchable(suite: TaskSuite, task: Task, config: RunConfig) -> tuple | None:
-    """Key of the batches ``task`` may share (tasks of one batch share the number of target
-    points and the controller settings), or None: it runs alone (the arm, the rendered camera,
-    ``--meshcat``; also a task whose settings cannot be derived: its run records why)."""
+    """Key of the batches ``task`` may share, ``(N, ControllerConfig)``: tasks of one batch
+    share the number of target points and the controller settings (:func:`controller_for`:
+    the run's, with the task's noise level). None: it runs alone (the arm, the rendered
+    camera, ``--meshcat``; also a task whose settings cannot be derived: its run says why)."""
     if config.plant == "arm" or config.camera == "rendered" or config.meshcat:
         return None
     try:
-        noise = controller_for(suite, task, config).noise_std
+        controller = controller_for(suite, task, config)
     except ValueError:
         return None
-    return (len(suite.points_O), float(noise))
+    return (len(suite.points_O), controller)
