@@ -9,6 +9,7 @@ and the ratios compare numbers measured in the same run, interleaved.
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import statistics
@@ -19,7 +20,9 @@ import numpy as np
 
 from vsdrake.app.bench_batch import (
     BATCH_SIZES,
+    batched_drake_loop_cost,
     batched_loop_figures,
+    batched_numpy_loop_cost,
     format_batched,
     suite_wall_time,
 )
@@ -198,8 +201,11 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
             result["render_camera"] = _render_cost(render_frames)
         except RuntimeError as err:  # this machine cannot render
             result["render_camera"] = {"unavailable": str(err)}
-    if batch_sizes:
-        result["batched_loops"] = batched_loop_figures(batch_sizes, repeats=repeats, t_end=t_end)
+    if batch_sizes:  # M copies of the same task, the same simulated time
+        result["batched_loops"] = batched_loop_figures(
+            batch_sizes, repeats=repeats, t_end=t_end,
+            drake_cost=functools.partial(batched_drake_loop_cost, task=task),
+            numpy_cost=functools.partial(batched_numpy_loop_cost, task=task))
     n_suite = suite_tasks if throughput_tasks is None else throughput_tasks
     if n_suite > 0:
         result["suite_end_to_end"] = suite_wall_time(n_suite, workers, "planned")
