@@ -17,8 +17,9 @@ from vsdrake.app.batch import run_suite, stream_path
 from vsdrake.app.batching import batch_note, default_batch_size, plan_jobs
 from vsdrake.app.cli import main
 from vsdrake.app.progress import Progress
-from vsdrake.app.runner import RunConfig, batchable, with_overrides
+from vsdrake.app.runner import RunConfig, with_overrides
 from vsdrake.app.stream import ResumePlan
+from vsdrake.app.task_batch import batchable
 from vsdrake.tasks import save_tasks
 from vsdrake.tasks.builtin import builtin_suite
 

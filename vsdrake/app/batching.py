@@ -28,7 +28,8 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 
-from vsdrake.app.runner import RunConfig, batchable, run_task, run_tasks
+from vsdrake.app.runner import RunConfig, run_task
+from vsdrake.app.task_batch import batchable, run_tasks
 from vsdrake.app.workers import logged_warnings
 from vsdrake.sim.metrics import task_geometry
 from vsdrake.tasks import Task, TaskSuite

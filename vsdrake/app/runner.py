@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +26,7 @@ from vsdrake.tasks import Task, TaskSuite
 
 __all__ = ["RunConfig", "run_task", "plan_task", "replay_path", "task_noise_std", "believed_K",
            "controller_for", "with_overrides", "check_rendered_camera", "METHODS", "PLANTS",
-           "CAMERAS", "run_tasks", "batchable"]
+           "CAMERAS"]
 
 log = logging.getLogger(__name__)
 
@@ -304,26 +303,3 @@ def plan_task(suite: TaskSuite, task: Task, config: RunConfig, samples: int = 20
         ],
     }
 
-
-# --- batches (issue 12): the lead replaces the body of run_tasks with the batched diagram -----
-
-
-def run_tasks(suite: TaskSuite, tasks: Sequence[Task], config: RunConfig) -> list[dict]:
-    """Simulate tasks together (one batched diagram for the free-flying pinhole camera) and
-    return one result per task, in order, never raising for a task's own failure (as
-    :func:`run_task`). Placeholder: the tasks one after the other."""
-    return [run_task(suite, t, config) for t in tasks]
-
-
-def batchable(suite: TaskSuite, task: Task, config: RunConfig) -> tuple | None:
-    """Key of the batches ``task`` may share, ``(N, ControllerConfig)``: tasks of one batch
-    share the number of target points and the controller settings (:func:`controller_for`:
-    the run's, with the task's noise level). None: it runs alone (the arm, the rendered
-    camera, ``--meshcat``; also a task whose settings cannot be derived: its run says why)."""
-    if config.plant == "arm" or config.camera == "rendered" or config.meshcat:
-        return None
-    try:
-        controller = controller_for(suite, task, config)
-    except ValueError:
-        return None
-    return (len(suite.points_O), controller)
