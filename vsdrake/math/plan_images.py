@@ -109,15 +109,11 @@ class EndCorrectedPlan(ImagePlan):
     """An :class:`ImagePlan` whose reference image points are shifted by ``s(tau)
     end_offset`` (``s`` the quintic time law), so that it starts at the initial image and
     ends exactly at the measured desired image although the planned (refined) motion's
-    final image differs from it by the fit residual. ``end_offset``: (N, 2) image units."""
+    final image differs from it by the fit residual. ``end_offset``: (N, 2) image units.
+    ``reference_at`` (inherited) adds the offset through
+    :class:`~vsdrake.math.plan_batch.PlanBatch`."""
 
     end_offset: np.ndarray = None
-
-    def reference_at(self, tau: float):
-        ref = super().reference_at(tau)
-        s, sdot = self.time_law_at(tau)
-        off = self.end_offset.ravel()
-        return ref._replace(x_d=ref.x_d + s * off, xd_dot=ref.xd_dot + sdot * off)
 
     def sample_phase(self, tau, t=None):
         out = super().sample_phase(tau, t)

@@ -15,22 +15,17 @@ and an optimiser is injected, an ``optimized`` spline path is planned instead
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 
 from .bounds import DEFAULT_VELOCITY_BOUNDS, VelocityBounds
 from .optimized_path import OPTIMIZED, Optimizer, SplinePath
 from .path_fallback import optimize_visible_path
-from .paths import (
-    PATH_FAMILIES,
-    PathSpec,
-    cross3,
-    make_path,
-)
+from .paths import PATH_FAMILIES, PathSpec, make_path
+from .plan_batch import PlanBatch, Reference, quintic_law
 from .projection import bounds_margin
 from .reference_images import path_samples, reference_features
-from .se3 import axis_angle_from_rotation, skew
+from .se3 import axis_angle_from_rotation
 from .timelaw import QUINTIC_PEAK_RATE, normalized_time, quintic, quintic_rate
 
 __all__ = [
@@ -121,16 +116,6 @@ class PlanSamples:
     depth_ratio: np.ndarray  # (S, N) Z_j^d / d_i
 
 
-class Reference(NamedTuple):
-    """The reference at one instant (see :meth:`ImagePlan.reference_at`)."""
-
-    x_d: np.ndarray
-    xd_dot: np.ndarray
-    R_d: np.ndarray
-    p: np.ndarray
-    q_d: np.ndarray
-
-
 @dataclass(frozen=True)
 class ImagePlan:
     """A planned reference image trajectory. Sample it with :meth:`sample`."""
@@ -148,70 +133,37 @@ class ImagePlan:
     #: the optimiser's report when it ran (solver, status, evaluations, time_s, margins).
     optimizer: dict | None = None
 
-    def __post_init__(self):
-        path = self.path
-        if isinstance(path, SplinePath):
-            object.__setattr__(self, "_fast", None)
-            return
-        U = skew(path.u)
-        object.__setattr__(
-            self,
-            "_fast",
-            {
-                "U": U,
-                "U2": U @ U,
-                "Wt": skew(path.w).T,
-                "uq": cross3(path.u, path.q),
-                "c": self.m_initial @ self.n_i,
-                "K2t": self.K[:2, :2].T,
-                "k0": self.K[:2, 2],
-            },
-        )
+    def __getstate__(self):  # pickles without the cached batch
+        return {k: v for k, v in self.__dict__.items() if k != "_batch"}
+
+    def batch(self) -> PlanBatch:
+        """This plan as a :class:`~vsdrake.math.plan_batch.PlanBatch` of one (cached)."""
+        b = self.__dict__.get("_batch")
+        if b is None:
+            b = PlanBatch([self])
+            object.__setattr__(self, "_batch", b)
+        return b
 
     def time_law_at(self, tau: float) -> tuple[float, float]:
-        """``(s, ds/dt)`` of the quintic law at one normalised time (clipped to ``[0, 1]``;
-        scalar arithmetic: the per-frame hot path)."""
-        tau = min(max(float(tau), 0.0), 1.0)
-        s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
-        sdot = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration_s if self.duration_s > 0 else 0.0
-        return s, sdot
+        """``(s, ds/dt)`` of the quintic law at one normalised time (clipped to ``[0, 1]``)."""
+        s, sdot = quintic_law(np.array([tau], dtype=float), self.batch().inv_duration)
+        return float(s[0]), float(sdot[0])
 
-    def reference_at(self, tau: float):
-        """The reference at one normalised time (the per-frame hot path; same values as
-        :meth:`sample_phase`, without its stacking).
+    def reference_at(self, tau: float) -> Reference:
+        """The reference at one normalised time: the per-frame hot path, a batch of one of
+        :meth:`PlanBatch.reference <vsdrake.math.plan_batch.PlanBatch.reference>` (same values
+        as :meth:`sample_phase`, plus the end offset of an ``EndCorrectedPlan``).
 
         Returns
         -------
-        :class:`Reference` with ``x_d`` (2N,) reference image points, ``xd_dot`` (2N,) their
-        rates [1/s] (nominal law), ``R_d`` (3, 3) reference orientation in F_i and its unit
-        quaternion ``q_d`` ``[w, x, y, z]`` (continuous along the path: ``w`` may be negative),
-        ``p`` (3,) scaled reference position.
+        :class:`~vsdrake.math.plan_batch.Reference` with ``x_d`` (2N,) reference image
+        points, ``xd_dot`` (2N,) their rates [1/s] (nominal law), ``R_d`` (3, 3) reference
+        orientation in F_i and its unit quaternion ``q_d`` ``[w, x, y, z]`` (continuous along
+        the path: ``w`` may be negative), ``p`` (3,) scaled reference position.
         """
-        f, path = self._fast, self.path
-        s, sdot = self.time_law_at(tau)
-        if f is None:  # optimised spline path
-            p, dp, R_d, w = path.evaluate(np.array([s]))
-            x, dx, _ = reference_features(self.K, self.m_initial, self.n_i, w, R_d, p, dp)
-            return Reference(x[0].ravel(), dx[0].ravel() * sdot, R_d[0], p[0],
-                             path.quaternions(np.array([s]))[0])
-        phi = s * path.theta
-        c, sn = np.cos(phi), np.sin(phi)
-        if path.linear:
-            p, dp = s * path.tau, path.tau
-        else:
-            p = path.q - (c * path.q + sn * f["uq"]) + s * path.tau_par
-            dp = path.theta * (sn * path.q - c * f["uq"]) + path.tau_par
-            if path.family.endswith("mirrored"):
-                p, dp = path.S @ p, path.S @ dp
-        R_d = np.eye(3) + sn * f["U"] + (1.0 - c) * f["U2"]
-        q = (self.m_initial - np.outer(f["c"], p)) @ R_d  # rows: R_d^T (m_j - p c_j)
-        dq = -(q @ f["Wt"]) - np.outer(f["c"], dp @ R_d)
-        m = q[:, :2] / q[:, 2:]
-        dm = (dq[:, :2] - m * dq[:, 2:]) / q[:, 2:]
-        q_d = np.concatenate([[np.cos(0.5 * phi)], np.sin(0.5 * phi) * path.u])
-        return Reference(
-            (m @ f["K2t"] + f["k0"]).ravel(), (dm @ f["K2t"]).ravel() * sdot, R_d, p, q_d
-        )
+        b = self.__dict__.get("_batch")
+        r = (self.batch() if b is None else b).reference(np.array([tau], dtype=float))
+        return Reference(r.x_d[0], r.xd_dot[0], r.R_d[0], r.p[0], r.q_d[0])
 
     def sample(self, t: np.ndarray | float) -> PlanSamples:
         """Evaluate the plan at times ``t`` [s] (clipped to ``[0, duration_s]``)."""
