@@ -1,27 +1,34 @@
-"""The planner as a Drake system: reference image trajectories of the planned IBVS."""
+"""The planner as a Drake system: reference image trajectories of M >= 1 planned IBVS tasks."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from ..math.plan_batch import PlanBatch
 from ..math.planning import ImagePlan
 
 __all__ = ["ImageTrajectoryPlanner"]
 
 
 class ImageTrajectoryPlanner(LeafSystem):
-    """Plays an :class:`~vsdrake.math.planning.ImagePlan` at the camera rate.
+    """Plays M :class:`~vsdrake.math.planning.ImagePlan` s (one per task) at the camera rate.
 
-    The plan's normalised time ``tau`` is discrete state advanced every period by
-    ``time_scale * T / t_f``, so the controller can slow the reference when it saturates.
-    The references for the current ``tau`` are held in state and output without computation.
+    Each task's normalised time ``tau`` is discrete state advanced every period by
+    ``time_scale * T / t_f`` (its own ``t_f``), so the controller can slow a reference when it
+    saturates. The references for the current ``tau`` are held in state and output without
+    computation; one update per period evaluates every running task at once
+    (:class:`~vsdrake.math.plan_batch.PlanBatch`). A task that is not ``active`` (ended), or
+    whose plan has finished (``tau = 1``), holds its ``tau`` and references.
 
     .. pydrake_system::
 
         name: ImageTrajectoryPlanner
         input_ports:
         - time_scale (optional)
+        - active (optional)
         output_ports:
         - features_desired
         - features_desired_dot
@@ -29,76 +36,106 @@ class ImageTrajectoryPlanner(LeafSystem):
         - pose_desired_scaled
         - V_desired_scaled
 
-    - ``time_scale`` (1): rate ``beta`` in ``[0, 1]`` of the time law (1 when unconnected).
-    - ``features_desired`` (2N): reference image points ``x_d`` (image coordinates of K).
-    - ``features_desired_dot`` (2N): ``dx_d/dt`` at the nominal time law (image units / s).
-    - ``plan_phase`` (1): normalised time ``tau`` in ``[0, 1]`` (1 = plan finished).
-    - ``pose_desired_scaled`` (7): reference camera pose in the initial camera frame,
-      ``[qw, qx, qy, qz, p / d_i]`` (position scaled by the unknown distance ``d_i``).
-    - ``V_desired_scaled`` (6): the reference camera's body twist ``[omega; v / d_i]`` at the
-      nominal time law (central differences of the pose), if ``twist_output``; else zeros.
+    Ports are task-major (task 0's block, then task 1's, ...); N points per task:
+
+    - ``time_scale`` (M): rate ``beta`` in ``[0, 1]`` of each task's time law (1 when
+      unconnected).
+    - ``active`` (M): 1.0 for a running task, 0.0 for an ended one (frozen: ``tau`` and the
+      references held, nothing computed for it); all active when unconnected.
+    - ``features_desired`` (M 2N): reference image points ``x_d``, ``[u1 v1 ... uN vN]`` per
+      task (image coordinates of K).
+    - ``features_desired_dot`` (M 2N): ``dx_d/dt`` at the nominal time law (image units / s).
+    - ``plan_phase`` (M): normalised time ``tau`` in ``[0, 1]`` (1 = plan finished).
+    - ``pose_desired_scaled`` (M 7): reference camera pose in the initial camera frame,
+      ``[qw, qx, qy, qz, p / d_i]`` per task (position scaled by the unknown distance ``d_i``).
+    - ``V_desired_scaled`` (M 6): the reference camera's body twist ``[omega; v / d_i]`` per
+      task at the nominal time law (central differences of the pose), if ``twist_output``;
+      else zeros.
 
     Parameters
     ----------
-    plan : the plan (made from images and K only, see :func:`plan_from_images`).
+    plans : one plan, or a sequence of M plans with the same number of points (made from
+        images and K only, see :func:`~vsdrake.math.plan_images.plan_from_images`).
     period_s : update period [s] (the camera rate).
-    twist_output : compute ``V_desired_scaled`` (two more plan evaluations per frame; used by
+    twist_output : compute ``V_desired_scaled`` (two more pose evaluations per frame; used by
         the controller under image noise).
     """
 
-    def __init__(self, plan: ImagePlan, period_s: float, twist_output: bool = False):
+    def __init__(self, plans: ImagePlan | Sequence[ImagePlan], period_s: float,
+                 twist_output: bool = False):  # fmt: skip
         super().__init__()
         if not period_s > 0.0:
             raise ValueError(f"period_s must be > 0, got {period_s}")
-        self._plan, self._period = plan, float(period_s)
-        self._twist_output = bool(twist_output)
-        n2 = 2 * plan.m_initial.shape[0]
-        x0, dx0, pose0 = self._reference(0.0)
-        self._V = self.DeclareDiscreteState(BasicVector(self._twist(0.0)))
-        self._phase = self.DeclareDiscreteState(BasicVector([0.0]))
-        self._x = self.DeclareDiscreteState(BasicVector(x0))
-        self._dx = self.DeclareDiscreteState(BasicVector(dx0))
-        self._pose = self.DeclareDiscreteState(BasicVector(pose0))
-        self._scale = self.DeclareVectorInputPort("time_scale", 1)
+        plans = (plans,) if isinstance(plans, ImagePlan) else tuple(plans)
+        self._batch = PlanBatch(plans)
+        self._period, self._twist_output = float(period_s), bool(twist_output)
+        M, N = self._batch.num_tasks, self._batch.num_points
+        self._ones = np.ones(M)
+        self._duration = self._batch.duration_s
+        self._finite = np.where(self._duration > 0.0, self._duration, 1.0)
+        zero = np.flatnonzero(self._duration <= 0.0)
+        self._zero_duration = zero if zero.size else None
+        x0, dx0, pose0, V0 = self._references(self._batch, np.zeros(M))
+        self._V = self.DeclareDiscreteState(BasicVector(V0.ravel()))
+        self._phase = self.DeclareDiscreteState(BasicVector(np.zeros(M)))
+        self._x = self.DeclareDiscreteState(BasicVector(x0.ravel()))
+        self._dx = self.DeclareDiscreteState(BasicVector(dx0.ravel()))
+        self._pose = self.DeclareDiscreteState(BasicVector(pose0.ravel()))
+        self._scale = self.DeclareVectorInputPort("time_scale", M)
+        self._active = self.DeclareVectorInputPort("active", M)
         self.DeclareStateOutputPort("features_desired", self._x)
         self.DeclareStateOutputPort("features_desired_dot", self._dx)
         self.DeclareStateOutputPort("plan_phase", self._phase)
         self.DeclareStateOutputPort("pose_desired_scaled", self._pose)
         self.DeclareStateOutputPort("V_desired_scaled", self._V)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-        assert x0.size == n2
+        assert x0.shape == (M, 2 * N)
+
+    @property
+    def plans(self) -> tuple[ImagePlan, ...]:
+        """The M plans, in task order."""
+        return self._batch.plans
+
+    @property
+    def num_tasks(self) -> int:
+        return self._batch.num_tasks
 
     @property
     def plan(self) -> ImagePlan:
-        return self._plan
+        """The plan of a single-task planner (M = 1)."""
+        if self._batch.num_tasks != 1:
+            raise ValueError(f"this planner plays {self._batch.num_tasks} plans: use .plans")
+        return self._batch.plans[0]
 
-    def _reference(self, tau: float):
-        ref = self._plan.reference_at(tau)
-        return ref.x_d, ref.xd_dot, np.concatenate([ref.q_d, ref.p])
-
-    def _twist(self, tau: float, h: float = 1e-4) -> np.ndarray:
-        """Body twist ``[omega; v / d_i]`` of the reference at ``tau`` (nominal time law)."""
-        if not self._twist_output or self._plan.duration_s <= 0.0:
-            return np.zeros(6)
-        from ..math.se3 import axis_angle_from_rotation
-
-        t0, t1 = max(0.0, tau - h), min(1.0, tau + h)
-        if t1 <= t0:
-            return np.zeros(6)
-        r0, r1, r = (self._plan.reference_at(t) for t in (t0, t1, tau))
-        u, angle = axis_angle_from_rotation(r0.R_d.T @ r1.R_d)
-        rate = 1.0 / ((t1 - t0) * self._plan.duration_s)
-        return np.concatenate([u * angle * rate, r.R_d.T @ (r1.p - r0.p) * rate])
+    def _references(self, batch: PlanBatch, tau: np.ndarray):
+        """``x_d, xd_dot (n, 2N), pose (n, 7)[, V (n, 6)]`` of ``batch`` at ``tau`` (n,)."""
+        ref = batch.reference(tau)
+        out = (ref.x_d, ref.xd_dot, np.concatenate([ref.q_d, ref.p], axis=1))
+        return out + (batch.twist(tau) if self._twist_output else np.zeros((tau.size, 6)),)
 
     def _update(self, context, discrete_state):
-        beta = self._scale.Eval(context)[0] if self._scale.HasValue(context) else 1.0
-        tau = context.get_discrete_state(self._phase).GetAtIndex(0)
-        duration = self._plan.duration_s
-        tau = 1.0 if duration <= 0.0 else min(1.0, tau + beta * self._period / duration)
-        x, dx, pose = self._reference(tau)
-        discrete_state.get_mutable_vector(self._phase).SetAtIndex(0, tau)
-        discrete_state.get_mutable_vector(self._x).SetFromVector(x)
-        discrete_state.get_mutable_vector(self._dx).SetFromVector(dx)
-        discrete_state.get_mutable_vector(self._pose).SetFromVector(pose)
-        if self._twist_output:
-            discrete_state.get_mutable_vector(self._V).SetFromVector(self._twist(tau))
+        # the update starts from the current state: only the running tasks' rows change
+        tau = discrete_state.get_value(self._phase)
+        run = tau < 1.0  # a finished plan holds its references
+        if self._active.HasValue(context):
+            run &= self._active.Eval(context) > 0.5
+        beta = self._scale.Eval(context) if self._scale.HasValue(context) else self._ones
+        groups = (self._phase, self._x, self._dx, self._pose, self._V)[:5 if self._twist_output
+                                                                      else 4]  # fmt: skip
+        if run.all():
+            tau = np.minimum(1.0, tau + beta * self._period / self._finite)
+            if self._zero_duration is not None:
+                tau[self._zero_duration] = 1.0
+            for group, rows in zip(groups, (tau,) + self._references(self._batch, tau),
+                                   strict=False):  # fmt: skip
+                discrete_state.set_value(group, rows.ravel())
+            return
+        idx = np.flatnonzero(run)
+        if idx.size == 0:
+            return
+        new_tau = np.where(self._duration[idx] > 0.0, np.minimum(
+            1.0, tau[idx] + beta[idx] * self._period / self._finite[idx]), 1.0)  # fmt: skip
+        new = (new_tau,) + self._references(self._batch.take(idx), new_tau)
+        M = self._batch.num_tasks
+        for group, rows in zip(groups, new, strict=False):
+            discrete_state.get_mutable_value(group).reshape(M, -1)[idx] = rows.reshape(idx.size, -1)
