@@ -37,13 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .bspline import (
-    basis_matrices,
-    exp_so3,
-    quaternion_from_rotation_vector,
-    quaternion_multiply,
-    right_jacobian_so3,
-)
+from .bspline import basis_matrices
 from .optimized_path import SplinePath
 from .paths import cross3
 from .se3 import skew
@@ -111,6 +105,10 @@ class _Group:
                     ((dx + self.off) * sdot[:, None, None]).reshape(n, -1))  # fmt: skip
         return x.reshape(n, -1), (dx * sdot[:, None, None]).reshape(n, -1)
 
+
+_I3 = np.eye(3)
+#: ``[r] = (_SKEW @ r).reshape(3, 3)`` for a column ``r`` (3, 1).
+_SKEW = np.stack([skew(e).ravel() for e in np.eye(3)], axis=1)
 
 #: Columns of the analytic table after the 6N image columns: R_d (9), p (3), q_d (4).
 _R, _P, _Q = slice(0, 9), slice(9, 12), slice(12, 16)
@@ -198,7 +196,8 @@ class _SplineGroup(_Group):
     t_j)`` are tabulated per task, so ``p, r`` and their ``s``-rates are one span look-up and
     one stacked product; then ``R_d = Rot(u_ref, s theta_ref) exp([r])``, ``w = exp([r])^T
     theta_ref u_ref + J_r(r) r'`` and the quaternion as in
-    :meth:`~vsdrake.math.optimized_path.SplinePath.quaternions`."""
+    :meth:`~vsdrake.math.optimized_path.SplinePath.quaternions` (same maps as
+    :mod:`vsdrake.math.bspline`, written out on the stacks from the half angle of ``|r|``)."""
 
     def __init__(self, idx, plans):
         super().__init__(idx, plans)
@@ -221,37 +220,54 @@ class _SplineGroup(_Group):
         self.w_ref = (th[:, None] * u)[:, None, :]  # (n, 1, 3) row
         self.rows = np.arange(len(paths))
 
-    def _poses(self, s):
-        """``R_d (..., n, 3, 3), [p; dp/ds] (..., n, 2, 3), q_d (..., n, 4), exp([r]), r, r'``."""
-        span = np.clip(np.searchsorted(self.t, s, side="right") - 1, self.d, self.n_ctrl - 1)
-        j = span - self.d
+    def _poses(self, s, rates=False):
+        """``R_d (..., n, 3, 3), [p; dp/ds] (..., n, 2, 3), q_d (..., n, 4)`` and, if
+        ``rates``, the body rotation per unit ``s``, ``w`` (..., n, 3)."""
+        span = np.searchsorted(self.t, s, side="right") - (self.d + 1)
+        j = np.minimum(np.maximum(span, 0), self.n_ctrl - 1 - self.d)  # span index - d
         x = (s - self.lo[j]) * self.inv_w[j]
         X = np.empty(s.shape + (2, self.d + 1))
         X[..., 0, :] = x[..., None] ** self.exponents
         X[..., 1, 0] = 0.0
         X[..., 1, 1:] = self.powers * X[..., 0, :-1] * self.inv_w[j][..., None]
         v = X @ self.A[self.rows, j]  # (..., n, 2, 6): [p, r] and their s-derivatives
-        r, dr = v[..., 0, 3:], v[..., 1, 3:]
-        phi = s * self.th
-        sn, c = np.sin(phi)[..., None, None], np.cos(phi)[..., None, None]
-        E = exp_so3(r)
-        R = (np.eye(3) + sn * self.U + (1.0 - c) * self.U2) @ E
-        half = 0.5 * phi
-        q_ref = np.concatenate([np.cos(half)[..., None], np.sin(half)[..., None] * self.u], -1)
-        q = quaternion_multiply(q_ref, quaternion_from_rotation_vector(r))
-        return R, v[..., :3], q, E, r, dr
+        r = v[..., 0, 3:, None]  # (..., n, 3, 1)
+        # exp([r]) from its quaternion [cos(a/2), k r], k = sin(a/2) / a, a = |r|
+        a = np.sqrt((r * r).sum(axis=-2))[..., None]  # (..., n, 1, 1)
+        pos = a > 0.0
+        a_safe = np.where(pos, a, 1.0)
+        half = 0.5 * a
+        cw = np.cos(half)
+        k = np.where(pos, np.sin(half) / a_safe, 0.5)
+        S = (_SKEW @ r).reshape(r.shape[:-2] + (3, 3))  # [r]
+        E = _I3 + (2.0 * cw * k) * S + (2.0 * k * k) * (S @ S)
+        phi = s[..., None, None] * self.th[:, None, None]
+        R = (_I3 + np.sin(phi) * self.U + (1.0 - np.cos(phi)) * self.U2) @ E
+        ch, sh = np.cos(0.5 * phi), np.sin(0.5 * phi)  # q_ref = [ch, sh u_ref]
+        qv = k * r  # vector part of the correction's quaternion
+        q = np.empty(s.shape + (4,))
+        q[..., 0] = (ch * cw - sh * (self.u[..., None, :] @ qv))[..., 0, 0]
+        q[..., 1:] = (ch * qv + (sh * cw) * self.u[..., None] + sh * (self.U @ qv))[..., 0]
+        if not rates:
+            return R, v[..., :3], q
+        # w = exp([r])^T w_ref + J_r(r) r',  J_r = I - (1 - cos a)/a^2 [r] + (a - sin a)/a^3 [r]^2
+        dr = v[..., 1, 3:, None]
+        c3 = np.where(pos, (a - 2.0 * cw * k * a) / (a_safe * a_safe * a_safe), 1.0 / 6.0)
+        Sdr = S @ dr
+        w = (self.w_ref @ E)[..., 0, :] + (dr - (2.0 * k * k) * Sdr + c3 * (S @ Sdr))[..., 0]
+        return R, v[..., :3], q, w
 
     def reference(self, s, sdot):
-        R, PD, q, E, r, dr = self._poses(s)
-        w = (self.w_ref @ E)[:, 0, :] + (right_jacobian_so3(r) @ dr[..., None])[..., 0]
+        R, PD, q, w = self._poses(s, rates=True)
         RP = PD @ R  # rows (R^T p)^T, (R^T dp)^T
         Q = self.m @ R - self.c * RP[:, 0:1, :]  # rows q_j = R^T (m_j - p c_j)
-        dQ = Q @ skew(w) - self.c * RP[:, 1:2, :]  # rows dq_j/ds = -w x q_j - c_j R^T dp
+        W = (_SKEW @ w[..., None]).reshape(w.shape[:-1] + (3, 3))
+        dQ = Q @ W - self.c * RP[:, 1:2, :]  # rows dq_j/ds = -w x q_j - c_j R^T dp
         x, dx = self._image(np.concatenate([Q @ self.Kt, dQ @ self.Kt], -1), s, sdot)
         return x, dx, R, PD[:, 0], q
 
     def poses(self, s):
-        R, PD = self._poses(s)[:2]
+        R, PD, _ = self._poses(s)
         return R, PD[..., 0, :]
 
 
@@ -358,7 +374,8 @@ class PlanBatch:
         w = 0.5 * np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
                             rel[:, 1, 0] - rel[:, 0, 1]], axis=-1)  # fmt: skip
         sin = np.sqrt((w * w).sum(axis=-1))
-        cos = np.clip(0.5 * (rel[:, 0, 0] + rel[:, 1, 1] + rel[:, 2, 2] - 1.0), -1.0, 1.0)
+        cos = np.minimum(np.maximum(0.5 * (rel[:, 0, 0] + rel[:, 1, 1] + rel[:, 2, 2] - 1.0),
+                                    -1.0), 1.0)  # fmt: skip
         ratio = np.where(sin > 0.0, np.arctan2(sin, cos) / np.where(sin > 0.0, sin, 1.0), 1.0)
         dt = (t1 - t0) * self.duration_s
         ok = dt > 0.0
