@@ -9,6 +9,17 @@ Every factory returns a :class:`~pydrake.systems.framework.Diagram` exporting
 and whose default context starts with the camera at ``X_WC_initial``. A closed-loop builder
 takes the factory as an argument, so swapping the free-flying camera for a camera on a
 ``MultibodyPlant`` arm (:func:`diagrams.arm_plant.make_arm_camera_plant`) changes nothing else.
+:data:`CAMERA_PLANT_PORTS` is this single-task contract.
+
+Batches: :func:`make_free_flying_camera` also takes a stack ``X_WC_initial`` (M, 4, 4) of M
+independent cameras (tasks). For M > 1 it exports only
+
+- input ``V_WC_C`` (6M): the twists, task-major ``[task0: wx wy wz vx vy vz, task1: ...]``;
+- output ``X_WC_vector`` (7M): the poses ``[qw qx qy qz x y z]`` per task, task-major
+
+(no ``RigidTransform`` output; a batched camera reads ``X_WC_vector``). A stack of one,
+(1, 4, 4), is the single-task plant. The symbolic plant
+(:func:`make_symbolic_free_flying_camera`) and the arm are single-task only.
 """
 
 from __future__ import annotations
@@ -38,12 +49,14 @@ def make_free_flying_camera(X_WC_initial: np.ndarray) -> Diagram:
 
     Parameters
     ----------
-    X_WC_initial : (4, 4) initial camera pose in the world.
+    X_WC_initial : (4, 4) initial camera pose in the world, or (M, 4, 4) for M cameras (the
+        ports of a batch are in the module docstring).
     """
     builder = DiagramBuilder()
     kinematics = builder.AddNamedSystem("camera_kinematics", CameraKinematics(X_WC_initial))
     builder.ExportInput(kinematics.get_input_port(0), "V_WC_C")
-    builder.ExportOutput(kinematics.GetOutputPort("X_WC"), "X_WC")
+    if kinematics.num_tasks == 1:
+        builder.ExportOutput(kinematics.GetOutputPort("X_WC"), "X_WC")
     builder.ExportOutput(kinematics.GetOutputPort("X_WC_vector"), "X_WC_vector")
     diagram = builder.Build()
     diagram.set_name("free_flying_camera")
@@ -54,7 +67,8 @@ def make_symbolic_free_flying_camera(X_WC_initial: np.ndarray) -> Diagram:
     """The free-flying camera with its kinematics in C++: a ``SymbolicVectorSystem`` built
     from the same equations as :func:`vsdrake.math.se3.body_twist_pose_rate`, plus a
     pose-vector-to-``RigidTransform`` converter. Same ports and results as
-    :func:`make_free_flying_camera`, fewer Python calls per step.
+    :func:`make_free_flying_camera`, fewer Python calls per step. Single-task only:
+    ``X_WC_initial`` is (4, 4) (or a stack of one); a batch raises ``ValueError``.
     """
     from pydrake.symbolic import Variable
     from pydrake.systems.primitives import SymbolicVectorSystem
@@ -62,7 +76,15 @@ def make_symbolic_free_flying_camera(X_WC_initial: np.ndarray) -> Diagram:
     from vsdrake.math.se3 import body_twist_pose_rate, pose_vector_from_matrix
     from vsdrake.systems.kinematics import PoseVectorToTransform
 
-    x0 = pose_vector_from_matrix(np.asarray(X_WC_initial, dtype=float))
+    X_WC_initial = np.asarray(X_WC_initial, dtype=float)
+    if X_WC_initial.shape == (1, 4, 4):
+        X_WC_initial = X_WC_initial[0]
+    if X_WC_initial.shape != (4, 4):
+        raise ValueError(
+            "the symbolic free-flying camera is single-task: X_WC_initial must be 4x4, got "
+            f"shape {X_WC_initial.shape} (use make_free_flying_camera for a batch)"
+        )
+    x0 = pose_vector_from_matrix(X_WC_initial)
     # the state is the offset e = x - x0 so that the default (zero) state is X_WC_initial
     e = [Variable(f"e_{n}") for n in ("qw", "qx", "qy", "qz", "x", "y", "z")]
     u = [Variable(n) for n in ("wx", "wy", "wz", "vx", "vy", "vz")]

@@ -4,17 +4,29 @@ Image coordinates are the ones the intrinsic matrix ``K`` defines: ``p~ = K [X/Z
 That is pixels for a real ``K`` and metres on the sensor for the paper's ``K = diag(f, f, 1)``.
 Normalised rays are ``m = K^{-1} p~ = [X/Z, Y/Z, 1]``. Twists are in Drake's order
 ``V = [omega; v]`` expressed in the camera frame C (z forward, x right, y down).
+
+Batches: the camera-model functions (:func:`points_in_camera`, :func:`camera_pose_points`,
+:func:`camera_image`, :func:`visibility`, :func:`inside_bounds`, :func:`bounds_margin`) take an
+optional leading task axis: points ``(M, N, 3)`` with per-task poses ``(M, 4, 4)``,
+intrinsics ``(M, 3, 3)`` and bounds ``(M, 2, 2)`` (or one shared value, broadcast). A single
+task is the same code without the axis. Every operation is element-wise or a per-task
+matrix product, so a task's values do not depend on its batch-mates (bit for bit).
+:func:`frame_noise` is one task of :func:`vsdrake.math.noise.frame_noise_batch`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .noise import frame_noise_batch
+from .se3 import rotation_from_quaternion
+
 __all__ = [
     "validate_intrinsics",
     "validate_image_points",
     "validate_target_points",
     "points_in_camera",
+    "camera_pose_points",
     "project",
     "normalize",
     "denormalize",
@@ -105,15 +117,33 @@ def points_in_camera(X_OC: np.ndarray, points_O: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    X_OC : (4, 4) camera pose in the object frame.
-    points_O : (N, 3) points in the object frame [m].
+    X_OC : (4, 4) or (M, 4, 4) camera pose(s) in the object frame.
+    points_O : (N, 3) or (M, N, 3) points in the object frame [m].
 
     Returns
     -------
-    (N, 3) points in C [m].
+    (N, 3) or (M, N, 3) points in C [m].
     """
-    R = X_OC[:3, :3]
-    return (np.asarray(points_O, dtype=float) - X_OC[:3, 3]) @ R
+    X_OC = np.asarray(X_OC, dtype=float)
+    R = X_OC[..., :3, :3]
+    return (np.asarray(points_O, dtype=float) - X_OC[..., None, :3, 3]) @ R
+
+
+def camera_pose_points(x_WC: np.ndarray, points_W: np.ndarray) -> np.ndarray:
+    """Points in the camera frame from camera pose vectors, ``p_CP = R_WC^T (p_WP - p_WC)``.
+
+    Parameters
+    ----------
+    x_WC : (7,) or (M, 7) pose vectors ``[qw, qx, qy, qz, x, y, z]`` (quaternion of any
+        norm > 0).
+    points_W : (N, 3) or (M, N, 3) points in the world [m].
+
+    Returns
+    -------
+    (N, 3) or (M, N, 3) points in C [m].
+    """
+    x_WC = np.asarray(x_WC, dtype=float)
+    return (points_W - x_WC[..., None, 4:7]) @ rotation_from_quaternion(x_WC[..., :4])
 
 
 def project(K: np.ndarray, p_CP: np.ndarray) -> np.ndarray:
@@ -211,44 +241,78 @@ def interaction_matrix(K: np.ndarray, p: np.ndarray, Z: np.ndarray) -> np.ndarra
 
 
 def inside_bounds(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
-    """Boolean (...,) mask of image points (..., 2) inside ``[[u_min, u_max], [v_min, v_max]]``."""
+    """Boolean mask of image points inside ``[[u_min, u_max], [v_min, v_max]]``.
+
+    Shapes as :func:`bounds_margin`.
+    """
     return bounds_margin(p, image_bounds) >= 0.0
 
 
 def bounds_margin(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
-    """Signed distance (...,) of image points to the image border (negative outside)."""
+    """Signed distance of image points to the image border (negative outside).
+
+    Parameters
+    ----------
+    p : (..., 2) image points.
+    image_bounds : (2, 2) bounds ``[[u_min, u_max], [v_min, v_max]]`` for every point, or
+        (M, 2, 2) per task for points (M, N, 2).
+
+    Returns
+    -------
+    (...,) margins in image units.
+    """
     b = np.asarray(image_bounds, dtype=float)
+    if b.ndim > 2:  # per task: broadcast over the point axis
+        b = b[..., None, :, :]
     p = np.asarray(p, dtype=float)
-    du = np.minimum(p[..., 0] - b[0, 0], b[0, 1] - p[..., 0])
-    dv = np.minimum(p[..., 1] - b[1, 0], b[1, 1] - p[..., 1])
+    du = np.minimum(p[..., 0] - b[..., 0, 0], b[..., 0, 1] - p[..., 0])
+    dv = np.minimum(p[..., 1] - b[..., 1, 0], b[..., 1, 1] - p[..., 1])
     return np.minimum(du, dv)
 
 
 def camera_image(K: np.ndarray, p_CP: np.ndarray) -> np.ndarray:
-    """What a camera measures: image points (N, 2) of camera-frame points (N, 3).
+    """What a camera measures: image points of camera-frame points.
 
     Unlike :func:`project` it never raises: a point in the focal plane is projected with
     ``|Z| = 1e-12`` (check the depth to know whether a point is actually visible).
+
+    Parameters
+    ----------
+    K : (3, 3) intrinsics, or (M, 3, 3) per task.
+    p_CP : (N, 3) or (M, N, 3) points in C [m].
+
+    Returns
+    -------
+    (N, 2) or (M, N, 2) image points.
     """
-    Z = p_CP[:, 2]
+    K = np.asarray(K, dtype=float)
+    Z = p_CP[..., 2]
     Z = np.where(np.abs(Z) < 1e-12, 1e-12, Z)
-    mx, my = p_CP[:, 0] / Z, p_CP[:, 1] / Z
-    return np.column_stack([K[0, 0] * mx + K[0, 1] * my + K[0, 2], K[1, 1] * my + K[1, 2]])
+    mx, my = p_CP[..., 0] / Z, p_CP[..., 1] / Z
+    image = np.empty(p_CP.shape[:-1] + (2,))
+    image[..., 0] = K[..., 0, 0, None] * mx + K[..., 0, 1, None] * my + K[..., 0, 2, None]
+    image[..., 1] = K[..., 1, 1, None] * my + K[..., 1, 2, None]
+    return image
 
 
 def visibility(
     K: np.ndarray, p_CP: np.ndarray, image_bounds: np.ndarray, image: np.ndarray | None = None
 ) -> np.ndarray:
-    """Boolean (N,): the point is in front of the camera and inside the image bounds.
+    """Boolean (N,) or (M, N): the point is in front of the camera and inside the image bounds.
 
-    ``image`` (N, 2), if given, is ``camera_image(K, p_CP)`` already computed.
+    ``K`` (3, 3) or (M, 3, 3), ``p_CP`` (N, 3) or (M, N, 3), ``image_bounds`` (2, 2) or
+    (M, 2, 2); ``image`` (N, 2) or (M, N, 2), if given, is ``camera_image(K, p_CP)`` already
+    computed.
     """
     image = camera_image(K, p_CP) if image is None else image
-    return (p_CP[:, 2] > 0.0) & inside_bounds(image, image_bounds)
+    return (p_CP[..., 2] > 0.0) & inside_bounds(image, image_bounds)
 
 
 def frame_noise(std: float, seed: int, frame: int, size: int) -> np.ndarray:
-    """Gaussian image noise of one camera frame, reproducible from ``(seed, frame)``."""
+    """Gaussian image noise (size,) of one camera frame, a pure function of ``(seed, frame)``.
+
+    The one-task case of :func:`vsdrake.math.noise.frame_noise_batch` (``seed`` an int >= 0).
+    """
     if std == 0.0:
         return np.zeros(size)
-    return np.random.default_rng([int(seed), int(frame)]).normal(0.0, std, size)
+    return frame_noise_batch(std, [seed], frame, size)[0]

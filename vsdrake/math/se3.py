@@ -265,21 +265,28 @@ def quaternion_from_rotation(R: np.ndarray) -> np.ndarray:
 
 
 def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a quaternion ``[w, x, y, z]`` (normalised first). ``(..., 4)``."""
+    """Rotation matrix of a quaternion ``[w, x, y, z]`` of any norm > 0, (..., 4) -> (..., 3, 3).
+
+    ``R = I + s [[-(y^2 + z^2), xy - wz, ...], ...]`` with ``s = 2 / |q|^2``, written out once for
+    both forms: a (4,) quaternion runs on scalars (fast), a stack on (...,) arrays, element-wise,
+    so a stack gives each rotation bit for bit as alone.
+    """
     q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    one = q.ndim == 1
+    w, x, y, z = q if one else np.moveaxis(q, -1, 0)
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    sx, sy, sz = s * x, s * y, s * z
+    wx, wy, wz = w * sx, w * sy, w * sz
+    xx, xy, xz = x * sx, x * sy, x * sz
+    yy, yz, zz = y * sy, y * sz, z * sz
+    R = (
+        1.0 - (yy + zz), xy - wz, xz + wy,
+        xy + wz, 1.0 - (xx + zz), yz - wx,
+        xz - wy, yz + wx, 1.0 - (xx + yy),
+    )  # fmt: skip
+    if one:
+        return np.array(R).reshape(3, 3)
+    return np.stack(R, axis=-1).reshape(q.shape[:-1] + (3, 3))
 
 
 def exp_twist(V_C: np.ndarray, dt: float) -> np.ndarray:
@@ -311,7 +318,10 @@ def exp_twist(V_C: np.ndarray, dt: float) -> np.ndarray:
 
 
 def pose_vector_from_matrix(X: np.ndarray) -> np.ndarray:
-    """Pose vector ``[qw, qx, qy, qz, x, y, z]`` (7,) of a 4x4 transform."""
+    """Pose vector ``[qw, qx, qy, qz, x, y, z]`` (7,) of a 4x4 transform; (M, 7) of (M, 4, 4)."""
+    X = np.asarray(X, dtype=float)
+    if X.ndim == 3:
+        return np.array([pose_vector_from_matrix(Xm) for Xm in X]).reshape(-1, 7)
     return np.concatenate([quaternion_from_rotation(X[:3, :3]), X[:3, 3]])
 
 
@@ -321,23 +331,28 @@ def pose_matrix_from_vector(x: np.ndarray) -> np.ndarray:
 
 
 def body_twist_pose_rate(x: np.ndarray, V_C: np.ndarray, unit_gain: float = 1.0) -> np.ndarray:
-    """Time derivative of a pose vector under a body twist (rigid-body kinematics).
+    """Time derivative of pose vectors under body twists (rigid-body kinematics).
 
     ``dq/dt = 1/2 q ⊗ (0, omega) + unit_gain (1 - |q|^2) q`` (the last term keeps the
     quaternion unit without changing its direction) and ``dp/dt = R(q) v``.
 
     Parameters
     ----------
-    x : (7,) pose vector ``[qw, qx, qy, qz, x, y, z]`` of C in W.
-    V_C : (6,) spatial velocity ``[omega; v]`` of C expressed in C [rad/s, m/s].
+    x : (7,) or (M, 7) pose vectors ``[qw, qx, qy, qz, x, y, z]`` of C in W (one per task;
+        ``dtype=object`` entries, e.g. symbolic expressions, work for the (7,) form).
+    V_C : (6,) or (M, 6) spatial velocities ``[omega; v]`` of C expressed in C
+        [rad/s, m/s] (broadcast against ``x``).
     unit_gain : stabilisation gain of the quaternion norm [1/s].
 
     Returns
     -------
-    (7,) derivative; exactly zero at rest when ``|q| = 1``.
+    (7,) or (M, 7) derivatives; exactly zero at rest when ``|q| = 1``. Element-wise per task:
+    a row of a stack is bit for bit the derivative of that task alone.
     """
-    w, x1, y1, z1 = x[0], x[1], x[2], x[3]
-    ox, oy, oz = V_C[0], V_C[1], V_C[2]
+    x, V_C = np.asarray(x), np.asarray(V_C)
+    one = x.ndim == 1 and V_C.ndim == 1  # scalars (fast scalar arithmetic), else (M,) rows
+    w, x1, y1, z1 = (x[0], x[1], x[2], x[3]) if one else np.moveaxis(x[..., :4], -1, 0)
+    ox, oy, oz, vx, vy, vz = V_C if one else np.moveaxis(V_C, -1, 0)
     n2 = w * w + x1 * x1 + y1 * y1 + z1 * z1
     c = unit_gain * (1.0 - n2)
     dq = (
@@ -348,7 +363,6 @@ def body_twist_pose_rate(x: np.ndarray, V_C: np.ndarray, unit_gain: float = 1.0)
     )
     # p_dot = R(q) v, with R(q) of the normalised quaternion written out (hot path)
     s = 1.0 / n2
-    vx, vy, vz = V_C[3], V_C[4], V_C[5]
     xx, yy, zz = x1 * x1, y1 * y1, z1 * z1
     xy, xz, yz, wx, wy, wz = x1 * y1, x1 * z1, y1 * z1, w * x1, w * y1, w * z1
     dp = (
@@ -356,4 +370,6 @@ def body_twist_pose_rate(x: np.ndarray, V_C: np.ndarray, unit_gain: float = 1.0)
         2.0 * s * (xy + wz) * vx + (1.0 - 2.0 * s * (xx + zz)) * vy + 2.0 * s * (yz - wx) * vz,
         2.0 * s * (xz - wy) * vx + 2.0 * s * (yz + wx) * vy + (1.0 - 2.0 * s * (xx + yy)) * vz,
     )
-    return np.array([*dq, *dp])
+    if one:
+        return np.array([*dq, *dp])
+    return np.stack(np.broadcast_arrays(*dq, *dp), axis=-1)
