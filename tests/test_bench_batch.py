@@ -48,12 +48,11 @@ def test_figures_are_interleaved_medians_with_median_ratios_and_unavailable_loop
     assert "-: no batched numpy loop" in text and "2.50" in text
 
 
-def test_the_hooks_measure_one_task_and_refuse_batches_until_they_exist():
+def test_the_hooks_measure_batches_of_the_paper_task():
     for method in ("planned", "classical"):
         for hook in (batched_drake_loop_cost, batched_numpy_loop_cost):
-            assert 0.0 < hook(method, 1, t_end=0.3) < 1.0
-            with pytest.raises(NotImplementedError, match="M = 10"):
-                hook(method, 10, t_end=0.3)
+            one, ten = hook(method, 1, t_end=0.3), hook(method, 10, t_end=0.3)
+            assert 0.0 < ten < one < 1.0  # seconds per task-step: cheaper in a batch
 
 
 @pytest.mark.parametrize("bad", [["--batch-sizes", "0,10"], ["--batch-sizes", "1,x"],

@@ -117,12 +117,12 @@ def test_swapped_camera_plant_gives_the_same_result():
 
 
 def test_drake_loop_equals_the_numpy_baseline():
-    loop, record, _ = run(PAPER, "paper_sim1", options=RunOptions(max_time_s=6.0))
-    base = numpy_loop_for(loop, 6.0)
-    n = min(len(record.t), base.steps)
-    assert n == len(record.t)
-    np.testing.assert_allclose(record.X_WC_vector[:n], base.X_WC_vector[:n], atol=1e-10)
-    np.testing.assert_allclose(record.features[:n], base.features[:n], atol=1e-12)
+    options = RunOptions(max_time_s=6.0)
+    loop, record, _ = run(PAPER, "paper_sim1", options=options)
+    base = numpy_loop_for(loop, options)
+    assert base.steps == [len(record.t)] and base.status == [record.info["status"]]
+    np.testing.assert_allclose(record.X_WC_vector, base.X_WC_vector[0], atol=1e-10)
+    np.testing.assert_allclose(record.features, base.features[0], atol=1e-12)
 
 
 def test_target_lost_is_a_status_and_logs_are_kept(tmp_path):

@@ -8,14 +8,16 @@ numpy runs alternate, so that both see the same machine load, and the ratio is t
 the per-repeat ratios.
 
 The loops are measured through two hooks, :func:`batched_drake_loop_cost` and
-:func:`batched_numpy_loop_cost` (``(method, M, t_end=...) -> seconds per task-step``). They
-measure the single-task loops at M = 1 and raise :class:`NotImplementedError` for M > 1 until
-the batched loop lands; such a figure is reported as ``unavailable`` (with the reason), never
-made up. :func:`batched_loop_figures` takes other callables of the same signature.
+:func:`batched_numpy_loop_cost` (``(method, M, t_end=...) -> seconds per task-step``): one
+diagram (or numpy loop) carrying M copies of the paper task, built once per (method, M) and
+simulated afresh for every repeat (the build is not timed). A hook that raises
+:class:`NotImplementedError` is reported as ``unavailable`` (with the reason), never made up;
+:func:`batched_loop_figures` takes other callables of the same signature.
 """
 
 from __future__ import annotations
 
+import functools
 import statistics
 import tempfile
 import time
@@ -34,61 +36,48 @@ BENCH_TASK = "paper_sim1"
 LoopCost = Callable[..., float]
 
 
-def _single_loop(method: str, task: str):
-    """The closed loop of one built-in paper task on the free-flying camera."""
-    from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs
+@functools.lru_cache(maxsize=4)
+def _batch_loop(method: str, M: int, task: str):
+    """The closed loop of ``M`` copies of one built-in paper task on the free-flying camera
+    (planned once; the copies share the plan)."""
+    from diagrams.servo_loops import build_classical_ibvs, build_planned_ibvs, plan_scenario
     from vsdrake.math.servo import ControllerConfig
     from vsdrake.tasks.builtin import builtin_suite
     from vsdrake.tasks.scenario import scenario_from_task
 
     suite = builtin_suite("paper")
-    build = build_planned_ibvs if method == "planned" else build_classical_ibvs
-    return build(scenario_from_task(suite, suite.task(task)), ControllerConfig())
+    sc, config = scenario_from_task(suite, suite.task(task)), ControllerConfig()
+    if method == "planned":
+        return build_planned_ibvs([sc] * M, config, plans=[plan_scenario(sc, config)] * M)
+    return build_classical_ibvs([sc] * M, config)
 
 
-def _not_yet(what: str, M: int) -> NotImplementedError:
-    return NotImplementedError(f"the batched {what} loop (M = {M} > 1) is not built yet "
-                               "(issue 12); only M = 1 is measured")
+def _options(t_end: float):
+    from vsdrake.sim.simulate import RunOptions
+
+    return RunOptions(max_time_s=t_end, image_tolerance=1e-300)  # no early stop
 
 
 def batched_drake_loop_cost(method: str, M: int, *, t_end: float,
                             task: str = BENCH_TASK) -> float:
     """Seconds per task-step of one run of the Drake closed loop of ``method`` carrying ``M``
-    copies of the paper task ``task`` for ``t_end`` simulated seconds (no early stop).
+    copies of the paper task ``task`` for ``t_end`` simulated seconds (no early stop; the
+    diagram of :func:`~diagrams.servo_loops.build_planned_ibvs` or ``build_classical_ibvs``
+    on the free-flying camera, built once; the build is not timed)."""
+    from vsdrake.sim.simulate import simulate_batch
 
-    M = 1: the single-task loop (:func:`~diagrams.servo_loops.build_planned_ibvs` or
-    ``build_classical_ibvs``, free-flying camera); the build is not timed.
-
-    Raises
-    ------
-    NotImplementedError
-        M > 1: the hook of the batched diagram (the lead's batched loop builder).
-    """
-    if M != 1:
-        raise _not_yet("Drake", M)
-    from vsdrake.sim.simulate import RunOptions, simulate
-
-    record = simulate(_single_loop(method, task),
-                      RunOptions(max_time_s=t_end, image_tolerance=1e-300))
-    return record.info["wall_time_s"] / (M * len(record.t))
+    records = simulate_batch(_batch_loop(method, M, task), _options(t_end))
+    return sum(r.info["wall_time_s"] for r in records) / sum(len(r.t) for r in records)
 
 
 def batched_numpy_loop_cost(method: str, M: int, *, t_end: float,
                             task: str = BENCH_TASK) -> float:
     """Seconds per task-step of one run of the plain numpy loop (:mod:`vsdrake.sim.baseline`)
-    of ``method`` on ``M`` copies of ``task`` for ``t_end`` simulated seconds.
-
-    Raises
-    ------
-    NotImplementedError
-        M > 1: the hook of the batched numpy loop.
-    """
-    if M != 1:
-        raise _not_yet("numpy", M)
+    of ``method`` on the same ``M`` copies of ``task`` for ``t_end`` simulated seconds."""
     from vsdrake.sim.baseline import numpy_loop_for
 
-    base = numpy_loop_for(_single_loop(method, task), t_end)
-    return base.wall_time_s / (M * base.steps)
+    base = numpy_loop_for(_batch_loop(method, M, task), _options(t_end))
+    return base.wall_time_s / base.task_steps
 
 
 def batched_loop_figures(batch_sizes: Sequence[int] = BATCH_SIZES,

@@ -130,15 +130,15 @@ def pinv_solve(J: np.ndarray, rhs: np.ndarray, rcond: float = 1e-9, damping=0.0,
     return x if col_scale is None else col_scale[:, None] * x
 
 
-def _norms(V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``|omega|``, ``|v|`` (...,) of twists (..., 6)."""
+def _norms(V: np.ndarray) -> np.ndarray:
+    """``[|omega|, |v|]`` (..., 2) of twists (..., 6)."""
     V2 = V * V
-    return np.sqrt(V2[..., :3].sum(axis=-1)), np.sqrt(V2[..., 3:].sum(axis=-1))
+    return np.sqrt(V2.reshape(V.shape[:-1] + (2, 3)).sum(axis=-1))
 
 
-def _max_scale_in_ball(a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
+def _max_scale_in_ball(a: np.ndarray, b: np.ndarray, r) -> np.ndarray:
     """Largest ``beta`` in ``[0, 1]`` with ``|a + beta b| <= r``, given ``|a| <= r``;
-    ``a``, ``b``: (..., 3), result (...,)."""
+    ``a``, ``b``: (..., 3), ``r`` float or broadcastable to (...,); result (...,)."""
     bb = (b * b).sum(axis=-1)
     ab = (a * b).sum(axis=-1)
     disc = ab * ab - bb * ((a * a).sum(axis=-1) - r * r)
@@ -154,10 +154,12 @@ def largest_feasible_scale(V_fb, V_ff, max_angular, max_linear):
     single twists), 0 where the feedback alone already violates a bound.
     """
     V_fb, V_ff = np.asarray(V_fb, dtype=float), np.asarray(V_ff, dtype=float)
-    nw, nv = _norms(V_fb)
-    beta = np.minimum(_max_scale_in_ball(V_fb[..., :3], V_ff[..., :3], max_angular),
-                      _max_scale_in_ball(V_fb[..., 3:], V_ff[..., 3:], max_linear))
-    beta = np.where((nw > max_angular) | (nv > max_linear), 0.0, beta)
+    shape = V_fb.shape[:-1] + (2, 3)  # [omega; v] as two 3-vectors
+    a, b = V_fb.reshape(shape), V_ff.reshape(shape)
+    r = np.array([max_angular, max_linear], dtype=float)
+    aa = (a * a).sum(axis=-1)
+    beta = _max_scale_in_ball(a, b, r).min(axis=-1)
+    beta = np.where((aa > r * r).any(axis=-1), 0.0, beta)
     return float(beta) if beta.ndim == 0 else beta
 
 
@@ -176,9 +178,8 @@ def bound_twists(V_fb: np.ndarray, V_ff: np.ndarray, max_angular: float, max_lin
     V = V_fb + np.asarray(beta)[..., None] * V_ff
     apply = (beta == 0.0) | (not slow_reference)
     if np.any(apply):  # beta == 0 or not slowing the reference: scaled into the bounds
-        nw, nv = _norms(V)
-        scale = np.minimum(1.0, np.minimum(max_angular / np.maximum(nw, 1e-300),
-                                           max_linear / np.maximum(nv, 1e-300)))
+        n = np.maximum(_norms(V), 1e-300)
+        scale = np.minimum(1.0, np.minimum(max_angular / n[..., 0], max_linear / n[..., 1]))
         V = np.where(apply[..., None], V * scale[..., None], V)
     return V, (float(beta) if np.ndim(beta) == 0 else beta)
 

@@ -44,7 +44,7 @@ from .homography import (
     FRAME_RATIO_FAULTS,
     depth_ratios,
     euclidean_homography,
-    four_point_basis,
+    four_point_basis_batch,
     frame_depth_ratios_batch,
 )
 from .projection import interaction_matrix_normalized, normalize
@@ -102,9 +102,14 @@ class ServoModel:
         ij = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2))
         object.__setattr__(self, "_k", tuple(K[:, i, j, None].copy() for i, j in ij))
         object.__setattr__(self, "_k3", tuple(K[:, i, j, None, None].copy() for i, j in ij))
-        basis = (np.stack([four_point_basis(m) for m in self.m_initial])
-                 if self.num_points == 4 else None)
-        object.__setattr__(self, "_basis_inv", None if basis is None else np.linalg.inv(basis))
+        basis_inv = None
+        if self.num_points == 4:
+            basis, ok = four_point_basis_batch(self.m_initial)
+            if not ok.all():
+                raise ValueError("image: three collinear or repeated points (target seen "
+                                 "edge-on)")
+            basis_inv = np.linalg.inv(basis)
+        object.__setattr__(self, "_basis_inv", basis_inv)
 
     @property
     def num_points(self) -> int:
@@ -135,12 +140,14 @@ class ServoModel:
         """(M, 1, 2) ``[f_x, f_y]``: image error to normalised error."""
         return np.stack([self._k[0], self._k[3]], axis=-1)
 
-    def depth_ratios(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def depth_ratios(self, p: np.ndarray, x_n: np.ndarray | None = None):
         """``Z_j / d_i`` (M, N) of the points in current images ``p`` (M, N, 2), from the
         homography initial -> current (docs/method.md §5), and ``why`` (M,): 0 where valid,
-        else a key of :data:`~vsdrake.math.homography.FRAME_RATIO_FAULTS` (degenerate view)."""
-        x_n = self.normalize(p)
-        m = np.concatenate([x_n, np.ones(x_n.shape[:-1] + (1,))], axis=-1)
+        else a key of :data:`~vsdrake.math.homography.FRAME_RATIO_FAULTS` (degenerate view).
+        ``x_n``: the images normalised already (:meth:`normalize`), if at hand."""
+        x_n = self.normalize(p) if x_n is None else x_n
+        m = np.ones(x_n.shape[:-1] + (3,))
+        m[..., :2] = x_n
         if self._basis_inv is not None:
             return frame_depth_ratios_batch(self._basis_inv, self.m_initial, self._c_initial, m)
         zeta, why = np.ones(x_n.shape[:-1]), np.zeros(len(p), dtype=int)
@@ -153,8 +160,17 @@ class ServoModel:
         return zeta, why
 
     def take(self, idx: np.ndarray) -> ServoModel:
-        """The tasks ``idx`` (indices or a boolean mask) as a model of their own."""
-        return ServoModel(*(getattr(self, f.name)[idx] for f in fields(self)))
+        """The tasks ``idx`` (indices or a boolean mask) as a model of their own (the derived
+        per-task constants are sliced, not recomputed)."""
+        out = object.__new__(ServoModel)
+        for f in fields(self):
+            object.__setattr__(out, f.name, getattr(self, f.name)[idx])
+        object.__setattr__(out, "_c_initial", self._c_initial[idx])
+        object.__setattr__(out, "_k", tuple(k[idx] for k in self._k))
+        object.__setattr__(out, "_k3", tuple(k[idx] for k in self._k3))
+        object.__setattr__(out, "_basis_inv",
+                           None if self._basis_inv is None else self._basis_inv[idx])
+        return out
 
     @classmethod
     def stack(cls, models) -> ServoModel:
@@ -272,7 +288,7 @@ def _rest_frames(config, sigma, state, error, xd_dot, model) -> np.ndarray:
 def _plane_depths(model, config, state, p, x_n, sigma):
     """Law L2: ``(Z, theta_hat, zeta, zeta_var, rls_info, innovation)`` of this frame."""
     T, g = config.period_s, config.observer
-    zeta_meas, why = model.depth_ratios(p)
+    zeta_meas, why = model.depth_ratios(p, x_n)
     noisy = config.noise_std > 0.0
     have_prev = np.isfinite(state.zeta).all(axis=1)
     failed = why != 0
@@ -400,7 +416,9 @@ def servo_step(
         V_fb = k[:, None] * pinv_solve(J, error[:, :, None], config.rcond,
                                        config.noise_std * k / config.gain, D)[:, :, 0]
     else:
-        X = pinv_solve(J, np.stack([error, ff], axis=2), config.rcond, config.damping)
+        rhs = np.empty(error.shape + (2,))
+        rhs[..., 0], rhs[..., 1] = error, ff
+        X = pinv_solve(J, rhs, config.rcond, config.damping)
         V_fb, V_ff = k[:, None] * X[:, :, 0], X[:, :, 1]
     V, beta = bound_twists(V_fb, V_ff, config.max_angular_speed_radps,
                            config.max_linear_speed_mps, beta_cap, config.slow_reference)

@@ -17,7 +17,7 @@ The state of every task is a row of one array (:class:`TerminationState`), so on
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -104,28 +104,33 @@ def termination_check(params: TerminationParams, state: TerminationState, t: flo
     if state.t_checked == t:
         return state
     run = state.code == RUNNING
-    code, quiet = state.code.copy(), state.quiet_since.copy()
-    detail, detail2 = state.detail.copy(), state.detail2.copy()
-    count, errors = state.count.copy(), state.errors
-    behind = run & np.any(depth <= 0.0, axis=1)
+    behind = (depth <= 0.0).any(axis=1) & run
+    left = (visible < 0.5).any(axis=1) & run & ~behind if params.stop_on_leave else None
+    settling = run & (phase >= 1.0) & (t > 0.0)
+    if left is not None and left.any():
+        settling &= ~left
+    if behind.any():
+        settling &= ~behind
+    timed = run & (t >= params.t_end - 1e-9)
+    if not (behind.any() or settling.any() or timed.any() or (left is not None and left.any())):
+        return replace(state, t_checked=float(t))  # nothing to decide at this frame
+    code, quiet = state.code.copy(), state.quiet_since
+    detail, detail2, count, errors = state.detail, state.detail2, state.count, state.errors
     code[behind] = BEHIND
-    left = run & ~behind & np.any(visible < 0.5, axis=1)
-    if not params.stop_on_leave:
-        left[:] = False
-    code[left] = LEFT_IMAGE
-    if np.any(left):
-        bits = (visible < 0.5) * (2.0 ** np.arange(visible.shape[1]))
-        detail[left] = bits[left].sum(axis=1)
-    settling = run & ~behind & ~left & (phase >= 1.0) & (t > 0.0)
-    if np.any(settling):
+    if left is not None and left.any():
+        code[left] = LEFT_IMAGE
+        detail = detail.copy()
+        detail[left] = ((visible[left] < 0.5) * (2.0 ** np.arange(visible.shape[1]))).sum(axis=1)
+    if settling.any():
+        quiet = quiet.copy()
         below = settling & (error < params.level)
         quiet[below] = np.where(np.isnan(quiet[below]), t, quiet[below])
         quiet[settling & ~below] = np.nan
         settled = below & (t - quiet >= params.hold - 1e-9)
         code[settled] = SETTLED
         record = settling & ~settled & params.noisy
-        if np.any(record):
-            errors = errors.copy()
+        if record.any():
+            errors, count = errors.copy(), count.copy()
             errors[record, :-1] = errors[record, 1:]
             errors[record, -1] = error[record]
             count[record] += 1.0
@@ -135,10 +140,11 @@ def termination_check(params: TerminationParams, state: TerminationState, t: flo
             before = errors[:, -2 * w: -w].mean(axis=1)
             flat = full & (last >= params.plateau_ratio * before) & (
                 last < params.plateau_levels * params.level)
-            code[flat] = PLATEAU
-            detail[flat], detail2[flat] = last[flat], before[flat]
-    timed = (code == RUNNING) & (t >= params.t_end - 1e-9)
-    code[timed] = TIME_LIMIT
+            if flat.any():
+                code[flat] = PLATEAU
+                detail, detail2 = detail.copy(), detail2.copy()
+                detail[flat], detail2[flat] = last[flat], before[flat]
+    code[timed & (code == RUNNING)] = TIME_LIMIT
     end_time = np.where(run & (code != RUNNING), t, state.end_time)
     return TerminationState(code, end_time, quiet, detail, detail2, count, errors, float(t))
 

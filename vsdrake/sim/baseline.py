@@ -16,9 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsdrake.math.noise import frame_noise_batch
 from vsdrake.math.plan_batch import PlanBatch
-from vsdrake.math.projection import camera_image, frame_noise_batch, visibility
-from vsdrake.math.se3 import body_twist_pose_rate, pose_vector_from_matrix, rotation_from_quaternion
+from vsdrake.math.projection import camera_image, camera_pose_points, visibility
+from vsdrake.math.se3 import body_twist_pose_rate, pose_vector_from_matrix
 from vsdrake.math.servo import initial_state, servo_step
 from vsdrake.math.termination import RUNNING, end_status, initial_termination, termination_check
 
@@ -100,8 +101,7 @@ def run_numpy_loop(scenarios, model, config, plans, params, t_max: float) -> Num
     for k in range(n_max):
         t = k * T
         X = _unit_poses(x)
-        R_WC = rotation_from_quaternion(X[:, :4])
-        p_C = np.einsum("mni,mij->mnj", P_W - X[:, None, 4:], R_WC)
+        p_C = camera_pose_points(X, P_W)
         image = camera_image(K_true, p_C)
         features = image.reshape(M, -1)
         if np.any(noise > 0.0):
@@ -116,8 +116,11 @@ def run_numpy_loop(scenarios, model, config, plans, params, t_max: float) -> Num
         if not np.any(run):
             break
         idx = np.flatnonzero(run)
-        sub = servo_step(model.take(idx), config, state.take(idx), features[idx], x_d[idx],
-                         xd_dot[idx], None, None if V_ref is None else V_ref[idx])
+        if len(idx) == M:
+            sub = servo_step(model, config, state, features, x_d, xd_dot, None, V_ref)
+        else:
+            sub = servo_step(model.take(idx), config, state.take(idx), features[idx],
+                             x_d[idx], xd_dot[idx], None, None if V_ref is None else V_ref[idx])
         error[idx] = x_d[idx] - features[idx]
         if batch is not None:  # the planner advances with the time scale of the last update
             tau[idx] = np.where(duration[idx] <= 0.0, 1.0, np.minimum(

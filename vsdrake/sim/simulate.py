@@ -57,13 +57,13 @@ def _frame_end(t_end: float, period: float) -> float:
 
 
 class _AllEnded:
-    """The simulator's monitor: stops once every task of the batch has ended (checked at
-    camera frames only: plants may step faster than the camera)."""
+    """The simulator's monitor: stops once every task of the batch has ended (the
+    termination's stored record, checked at camera frames only: plants may step faster than
+    the camera; the last task's end frame is recorded one step before the stop)."""
 
     def __init__(self, loop):
         self.loop, self.period, self.root = loop, loop.config.period_s, None
         self.term = loop.systems["termination"]
-        self.active = self.term.GetOutputPort("active")
 
     def __call__(self, root_context) -> EventStatus:
         frame = root_context.get_time() / self.period
@@ -72,7 +72,7 @@ class _AllEnded:
         if self.root is not root_context:  # subsystem contexts live as long as the root's
             self.root = root_context
             self.ctx = self.term.GetMyContextFromRoot(root_context)
-        if np.any(self.active.Eval(self.ctx) > 0.5):
+        if (self.term.record(self.ctx).code == RUNNING).any():
             return EventStatus.Succeeded()
         return EventStatus.ReachedTermination(self.loop.diagram, "every task has ended")
 

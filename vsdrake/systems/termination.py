@@ -83,6 +83,10 @@ class TaskTermination(LeafSystem):
         context.get_mutable_abstract_parameter(self._params).set_value(params)
         context.get_mutable_abstract_state(self._record).set_value(initial_termination(params))
 
+    def record(self, context) -> TerminationState:
+        """The record as last stored (the tasks ended up to the last update)."""
+        return context.get_abstract_state(self._record).get_value()
+
     def stop_rule(self, context) -> TerminationParams:
         return context.get_abstract_parameter(self._params).get_value()
 
