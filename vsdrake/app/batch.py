@@ -408,8 +408,10 @@ def run_suite(
                 largest = max(map(len, jobs))
                 log.info("%d task(s) in %d job(s), batches of up to %d", len(todo), len(jobs),
                          largest)
-                if ex is None:  # local processes, each replaced after ~100 tasks
-                    per_child = max(1, TASKS_PER_WORKER_PROCESS // largest)
+                if ex is None:  # local processes, each replaced after ~100 tasks (a batch is
+                    # one diagram, freed when it ends: at least 4 batches per process, so
+                    # a run's few large batches do not each pay a new process's start-up)
+                    per_child = max(4, TASKS_PER_WORKER_PROCESS // largest)
                     new = lambda: _process_pool(workers, per_child)  # noqa: E731
                     ex = new()
                 _schedule(suite, jobs, config, fns, sink, new, ex, slots)

@@ -70,7 +70,6 @@ def _batch_results(suite, tasks, config, prepared) -> list[dict]:
             continue
         result = compute_metrics(record)
         result["wall_time_s"] = record.info["wall_time_s"]
-        result["batch_size"] = len(tasks)
         _write_outputs(task, config, record, None, result)
         result.update(task_geometry(task.X_OC_initial, task.X_OC_desired, suite.points_O))
         results.append(result)

@@ -9,7 +9,11 @@ from __future__ import annotations
 import numpy as np
 
 from vsdrake.math.projection import points_in_camera, project
-from vsdrake.math.se3 import invert_pose, pose_matrix_from_vector, rotation_angle_between
+from vsdrake.math.se3 import (
+    invert_pose,
+    rotation_angle_between,
+    rotation_from_quaternion,
+)
 from vsdrake.sim.record import SimulationRecord
 
 __all__ = [
@@ -83,12 +87,16 @@ def time_to_converge(record: SimulationRecord) -> float | None:
     X_OW = invert_pose(record.X_WO)
     X_des = np.asarray(record.info["X_OC_desired"], dtype=float)
     tol = converged_tolerances(record)
-    inside = np.empty(len(record.t), dtype=bool)
-    for k, x in enumerate(record.X_WC_vector):
-        X_OC = X_OW @ pose_matrix_from_vector(x)
-        pos = np.linalg.norm(X_OC[:3, 3] - X_des[:3, 3])
-        rot = np.rad2deg(rotation_angle_between(X_OC[:3, :3], X_des[:3, :3]))
-        inside[k] = pos < tol["position_limit_m"] and rot < tol["rotation_deg"]
+    x = np.asarray(record.X_WC_vector, dtype=float).reshape(-1, 7)
+    R_OC = X_OW[:3, :3] @ rotation_from_quaternion(x[:, :4])  # every sample at once
+    p_OC = x[:, 4:] @ X_OW[:3, :3].T + X_OW[:3, 3]
+    pos = np.linalg.norm(p_OC - X_des[:3, 3], axis=1)
+    E = np.swapaxes(R_OC, 1, 2) @ X_des[:3, :3]  # the relative rotation; its angle from
+    sin = 0.5 * np.linalg.norm(np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0],
+                                         E[:, 1, 0] - E[:, 0, 1]], axis=1), axis=1)
+    cos = 0.5 * (np.trace(E, axis1=1, axis2=2) - 1.0)  # atan2: accurate at 0 and near pi
+    rot = np.rad2deg(np.arctan2(sin, cos))
+    inside = (pos < tol["position_limit_m"]) & (rot < tol["rotation_deg"])
     if not inside.size or not inside[-1]:
         return None
     outside = np.flatnonzero(~inside)

@@ -133,9 +133,13 @@ class ImageTrajectoryPlanner(LeafSystem):
         idx = np.flatnonzero(run)
         if idx.size == 0:
             return
-        new_tau = np.where(self._duration[idx] > 0.0, np.minimum(
+        # every task's reference is evaluated (a held tau gives its held reference; the stacks
+        # are not rebuilt for each new set of running tasks), the running tasks' rows are kept
+        tau = tau.copy()
+        tau[idx] = np.where(self._duration[idx] > 0.0, np.minimum(
             1.0, tau[idx] + beta[idx] * self._period / self._finite[idx]), 1.0)  # fmt: skip
-        new = (new_tau,) + self._references(self._batch.take(idx), new_tau)
+        new = (tau,) + self._references(self._batch, tau)
         M = self._batch.num_tasks
         for group, rows in zip(groups, new, strict=False):
-            discrete_state.get_mutable_value(group).reshape(M, -1)[idx] = rows.reshape(idx.size, -1)
+            discrete_state.get_mutable_value(group).reshape(M, -1)[idx] = (
+                rows.reshape(M, -1)[idx])
