@@ -8,11 +8,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_readme_snippet_runs():
+def test_readme_snippets_run():
     text = (ROOT / "README.md").read_text()
-    block = text.split("<!-- readme-test -->", 1)[1]
-    code = re.search(r"```python\n(.*?)```", block, re.S).group(1)
-    exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
+    blocks = text.split("<!-- readme-test -->")[1:]
+    assert len(blocks) >= 2  # the hand-composed loop and the batch
+    for block in blocks:
+        code = re.search(r"```python\n(.*?)```", block, re.S).group(1)
+        exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
 
 
 def test_quick_start_main_command_runs_as_written(tmp_path):

@@ -17,6 +17,7 @@ from vsdrake.math.se3 import (
 from vsdrake.sim.record import SimulationRecord
 
 __all__ = [
+    "reference_paths_O",
     "compute_metrics",
     "plane_distance",
     "reference_path_O",
@@ -64,11 +65,24 @@ def plane_distance(X_OC: np.ndarray, points_O: np.ndarray) -> float:
 def reference_path_O(plan, X_OC_initial: np.ndarray, points_O: np.ndarray, samples: int = 200):
     """The plan's reference camera positions in the object frame at the true scale (S, 3).
 
-    Uses the true ``d_i`` (ground truth): for plots and metrics only.
+    Uses the true ``d_i`` (ground truth): for plots and metrics only. (One task of
+    :func:`reference_paths_O`.)
     """
-    ref = plan.sample(np.linspace(0.0, plan.duration_s, samples))
-    p_Ci = ref.p_d_scaled * plane_distance(X_OC_initial, points_O)
-    return p_Ci @ np.asarray(X_OC_initial)[:3, :3].T + np.asarray(X_OC_initial)[:3, 3]
+    return reference_paths_O(plan.batch(), [X_OC_initial], [points_O], samples)[0]
+
+
+def reference_paths_O(batch, X_OC_initials, points_O, samples: int = 200) -> list[np.ndarray]:
+    """:func:`reference_path_O` of every plan of a :class:`~vsdrake.math.plan_batch.PlanBatch`
+    at once: ``samples`` times evenly spread over each plan's duration; ``X_OC_initials``
+    and ``points_O`` one per plan. Returns M arrays (S, 3)."""
+    grid = np.linspace(0.0, 1.0, samples)[:, None]
+    tau = np.where(batch.duration_s > 0.0, grid, 1.0)  # (S, M)
+    _, p = batch.poses(tau)  # (S, M, 3) scaled positions in the initial camera frames
+    out = []
+    for m, (X, P) in enumerate(zip(X_OC_initials, points_O, strict=True)):
+        X = np.asarray(X, dtype=float)
+        out.append((p[:, m] * plane_distance(X, P)) @ X[:3, :3].T + X[:3, 3])
+    return out
 
 
 def _point_errors(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -41,7 +41,7 @@ from pydrake.systems.framework import EventStatus
 
 from vsdrake.math.se3 import invert_pose
 from vsdrake.math.termination import RUNNING, end_message, end_status
-from vsdrake.sim.metrics import reference_path_O
+from vsdrake.sim.metrics import reference_paths_O
 from vsdrake.sim.record import SIGNALS, SimulationRecord
 from vsdrake.sim.run_options import RunOptions, SettleRule, stop_rule, task_time_limit
 
@@ -88,11 +88,20 @@ def _task_record(loop, logs, t, m: int, t_end: float, info: dict) -> SimulationR
     return SimulationRecord(t=t[:k].copy(), info=info, extra=extra, **signals)
 
 
+def _reference_paths(loop) -> list:
+    """The plans' reference camera paths in the object frames (``plan_path_O``), all at once
+    from the planner's stacks; None per task without a plan."""
+    if loop.plans is None:
+        return [None] * loop.num_tasks
+    X = [invert_pose(sc.X_WO) @ sc.X_WC_initial for sc in loop.scenarios]
+    return [p.tolist() for p in reference_paths_O(
+        loop.systems["reference"].batch, X, [sc.points_O for sc in loop.scenarios])]
+
+
 def _task_info(loop, m: int, options: RunOptions, status: str, message: str, wall: float,
-               steps: int) -> dict:
+               steps: int, path_O) -> dict:
     sc, cfg = loop.scenarios[m], loop.config
     plan = None if loop.plans is None else loop.plans[m]
-    X_OC_i = invert_pose(sc.X_WO) @ sc.X_WC_initial
     return {
         "name": sc.name,
         "method": loop.method,
@@ -114,8 +123,7 @@ def _task_info(loop, m: int, options: RunOptions, status: str, message: str, wal
         "plan_duration_s": plan.duration_s if plan is not None else 0.0,
         "plan_warnings": list(plan.warnings) if plan is not None else [],
         "n_i": loop.decompositions[m].solution.n.tolist(),
-        "plan_path_O": (reference_path_O(plan, X_OC_i, sc.points_O).tolist()
-                        if plan is not None else None),
+        "plan_path_O": path_O,
         "converged_tolerances": options.converged_tolerances(),
         "noise_std": sc.noise_std,
         "still_noise_std": getattr(sc, "still_noise_std", sc.noise_std),
@@ -183,7 +191,7 @@ def simulate_batch(loop, options: RunOptions | None = None) -> list[SimulationRe
         t = lg.sample_times() if t is None else t
     n = min(len(v) for v in logs.values())
     logs, t = {k: v[:n] for k, v in logs.items()}, t[:n]
-    records = []
+    records, paths = [], _reference_paths(loop)
     for m in range(M):
         running = ended.code[m] == RUNNING
         t_m = now if running else float(ended.end_time[m])
@@ -193,7 +201,7 @@ def simulate_batch(loop, options: RunOptions | None = None) -> list[SimulationRe
         else:
             status, message = end_status(ended.code[m]), end_message(params, ended, m)
         steps = int(round(t_m / period)) + 1
-        info = _task_info(loop, m, options, status, message, wall / M, steps)
+        info = _task_info(loop, m, options, status, message, wall / M, steps, paths[m])
         record = _task_record(loop, logs, t, m, t_m, info)
         bad = first_non_finite(record)
         if bad is not None and status == "":  # a normal end with NaN or inf in its logs

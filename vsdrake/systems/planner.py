@@ -101,6 +101,11 @@ class ImageTrajectoryPlanner(LeafSystem):
         return self._batch.num_tasks
 
     @property
+    def batch(self) -> PlanBatch:
+        """The stacks of the M plans (:class:`~vsdrake.math.plan_batch.PlanBatch`)."""
+        return self._batch
+
+    @property
     def plan(self) -> ImagePlan:
         """The plan of a single-task planner (M = 1)."""
         if self._batch.num_tasks != 1:
