@@ -106,7 +106,7 @@ def test_bench_command(tmp_path, capsys):
     for method in ("planned", "classical"):  # batched figures: tests/test_bench_batch.py
         one, ten = result["batched_loops"][method]["1"], result["batched_loops"][method]["10"]
         assert one["drake_us_per_task_step"] > 0 and one["numpy_us_per_task_step"] > 0
-        assert "drake_unavailable" in ten and "drake_us_per_task_step" not in ten
+        assert ten["drake_us_per_task_step"] > 0 and ten["numpy_us_per_task_step"] > 0
     suite = result["suite_end_to_end"]
     assert suite["tasks"] == 2 and suite["wall_time_s"] > 0
     keys = [k for k, v in result.items() if isinstance(v, dict) and "drake_us_per_step" in v]

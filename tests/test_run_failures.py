@@ -73,11 +73,12 @@ def test_summary_with_null_numbers(tmp_path, monkeypatch, capsys):
                 "message": "", "converged": False, "final_position_error_m": float("nan"),
                 "final_rotation_error_deg": None, "wall_time_s": 0.0}
 
-    monkeypatch.setattr(runner, "_run_task", nan_result)
+    monkeypatch.setattr(runner, "_run_task", nan_result)  # one task at a time: --batch 1
     tasks = tmp_path / "t.json"
     save_tasks(SUITE, tasks)
     out = tmp_path / "r.json"
-    assert main(["run", "--tasks", str(tasks), "--out", str(out), "--workers", "0"]) == 0
+    assert main(["run", "--tasks", str(tasks), "--out", str(out), "--workers", "0",
+                 "--batch", "1"]) == 0
     text = capsys.readouterr().out
     assert "4 task(s): 4 not_converged" in text and "roll_090: not_converged (- m, - deg)" in text
     assert json.loads(out.read_text())["results"][0]["final_position_error_m"] is None

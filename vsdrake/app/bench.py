@@ -118,10 +118,11 @@ def _loop_costs(build, scenario, config, t_end, repeats, factory):
     drake, numpy_ = [], []
     for _ in range(repeats):  # interleaved so both see the same machine load
         loop = build(scenario, config, camera_plant_factory=factory)
-        record = simulate(loop, RunOptions(max_time_s=t_end, image_tolerance=1e-300))
+        options = RunOptions(max_time_s=t_end, image_tolerance=1e-300)  # no early stop
+        record = simulate(loop, options)
         drake.append(record.info["wall_time_s"] / len(record.t))
-        base = numpy_loop_for(loop, t_end)
-        numpy_.append(base.wall_time_s / base.steps)
+        base = numpy_loop_for(loop, options)
+        numpy_.append(base.wall_time_s / base.task_steps)
     return drake, numpy_
 
 

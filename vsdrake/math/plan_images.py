@@ -99,7 +99,8 @@ def plan_from_images(
         plan = replace(plan, warnings=tuple(notes) + plan.warnings)
     # the refined model's final image differs from the measured desired one by the fit's
     # residual (noise, calibration error): the reference ends exactly at the desired image
-    end = np.asarray(p_desired, dtype=float) - plan.reference_at(1.0).x_d.reshape(-1, 2)
+    # (sampled once: the per-frame stacks of this plain plan are never needed)
+    end = np.asarray(p_desired, dtype=float) - plan.sample_phase(1.0).features_desired[0]
     return EndCorrectedPlan(**{f.name: getattr(plan, f.name) for f in fields(plan)},
                             end_offset=end), dec  # fmt: skip
 
