@@ -192,6 +192,7 @@ def simulate_batch(loop, options: RunOptions | None = None) -> list[SimulationRe
     n = min(len(v) for v in logs.values())
     logs, t = {k: v[:n] for k, v in logs.items()}, t[:n]
     records, paths = [], _reference_paths(loop)
+    all_finite = all(np.isfinite(v).all() for k, v in logs.items() if k in SIGNALS)
     for m in range(M):
         running = ended.code[m] == RUNNING
         t_m = now if running else float(ended.end_time[m])
@@ -203,7 +204,7 @@ def simulate_batch(loop, options: RunOptions | None = None) -> list[SimulationRe
         steps = int(round(t_m / period)) + 1
         info = _task_info(loop, m, options, status, message, wall / M, steps, paths[m])
         record = _task_record(loop, logs, t, m, t_m, info)
-        bad = first_non_finite(record)
+        bad = None if all_finite else first_non_finite(record)
         if bad is not None and status == "":  # a normal end with NaN or inf in its logs
             info["status"], info["message"] = "error", f"non-finite value: {bad}"
             log.warning("%s: %s", loop.scenarios[m].name, info["message"])
