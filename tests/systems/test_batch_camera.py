@@ -14,6 +14,10 @@ from vsdrake.math.projection import (
     bounds_margin,
     camera_image,
     camera_pose_points,
+    denormalize,
+    interaction_matrix,
+    interaction_matrix_normalized,
+    normalize,
     points_in_camera,
     project,
     visibility,
@@ -180,6 +184,19 @@ def test_projection_math_on_stacks_equals_single_tasks():
         np.testing.assert_array_equal(vis[m], visibility(args["K"][m], p_C[m],
                                                          args["image_bounds"][m]))
         np.testing.assert_array_equal(margin[m], bounds_margin(image[m], args["image_bounds"][m]))
+    # the image-side math on stacks: normalisation, projection, interaction matrix
+    Z = p_C[..., 2]
+    J = interaction_matrix(args["K"], image, Z)
+    m_n = normalize(args["K"], image)
+    assert J.shape == (3, 2 * p_C.shape[1], 6)
+    for m in range(3):
+        K = args["K"][m]
+        np.testing.assert_array_equal(J[m], interaction_matrix(K, image[m], Z[m]))
+        np.testing.assert_array_equal(m_n[m], normalize(K, image[m]))
+        np.testing.assert_array_equal(denormalize(args["K"], m_n)[m], denormalize(K, m_n[m]))
+        np.testing.assert_array_equal(project(args["K"], p_C)[m], project(K, p_C[m]))
+        np.testing.assert_array_equal(interaction_matrix_normalized(m_n, Z)[m],
+                                      interaction_matrix_normalized(m_n[m], Z[m]))
     # shared K and bounds broadcast over the tasks
     np.testing.assert_array_equal(camera_image(PAPER_K, p_C)[2], camera_image(PAPER_K, p_C[2]))
     np.testing.assert_array_equal(bounds_margin(image, PAPER_BOUNDS)[0],

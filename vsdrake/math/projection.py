@@ -6,10 +6,12 @@ Normalised rays are ``m = K^{-1} p~ = [X/Z, Y/Z, 1]``. Twists are in Drake's ord
 ``V = [omega; v]`` expressed in the camera frame C (z forward, x right, y down).
 
 Batches: the camera-model functions (:func:`points_in_camera`, :func:`camera_pose_points`,
-:func:`camera_image`, :func:`visibility`, :func:`inside_bounds`, :func:`bounds_margin`) take an
-optional leading task axis: points ``(M, N, 3)`` with per-task poses ``(M, 4, 4)``,
-intrinsics ``(M, 3, 3)`` and bounds ``(M, 2, 2)`` (or one shared value, broadcast). A single
-task is the same code without the axis. Every operation is element-wise or a per-task
+:func:`camera_image`, :func:`visibility`, :func:`inside_bounds`, :func:`bounds_margin`,
+:func:`project`, :func:`normalize`, :func:`denormalize`, :func:`interaction_matrix`,
+:func:`interaction_matrix_normalized`) take an optional leading task axis: points
+``(M, N, 3)`` or ``(M, N, 2)`` with per-task poses ``(M, 4, 4)``, intrinsics ``(M, 3, 3)`` and
+bounds ``(M, 2, 2)`` (or one shared value, broadcast). A single task is the same code without
+the axis. Every operation is element-wise or a per-task
 matrix product, so a task's values do not depend on its batch-mates (bit for bit).
 :func:`frame_noise` is one task of :func:`vsdrake.math.noise.frame_noise_batch`.
 """
@@ -146,12 +148,18 @@ def camera_pose_points(x_WC: np.ndarray, points_W: np.ndarray) -> np.ndarray:
     return (points_W - x_WC[..., None, 4:7]) @ rotation_from_quaternion(x_WC[..., :4])
 
 
+def _per_task(a: np.ndarray) -> np.ndarray:
+    """A per-task stack (M, r, c) of matrices as (M, 1, r, c): broadcast over the point axis."""
+    a = np.asarray(a, dtype=float)
+    return a[..., None, :, :] if a.ndim > 2 else a
+
+
 def project(K: np.ndarray, p_CP: np.ndarray) -> np.ndarray:
     """Project camera-frame points to image coordinates.
 
     Parameters
     ----------
-    K : (3, 3) intrinsics.
+    K : (3, 3) intrinsics, or (M, 3, 3) per task for points (M, N, 3).
     p_CP : (..., N, 3) points in C with Z != 0 [m].
 
     Returns
@@ -168,18 +176,26 @@ def project(K: np.ndarray, p_CP: np.ndarray) -> np.ndarray:
 
 
 def normalize(K: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Image points (..., 2) to normalised coordinates ``K^{-1} p~`` (..., 2)."""
+    """Image points (..., 2) to normalised coordinates ``K^{-1} p~`` (..., 2).
+
+    ``K`` (3, 3), or (M, 3, 3) per task for points (M, N, 2).
+    """
+    K = _per_task(K)
     p = np.asarray(p, dtype=float)
-    y = (p[..., 1] - K[1, 2]) / K[1, 1]
-    x = (p[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+    y = (p[..., 1] - K[..., 1, 2]) / K[..., 1, 1]
+    x = (p[..., 0] - K[..., 0, 2] - K[..., 0, 1] * y) / K[..., 0, 0]
     return np.stack([x, y], axis=-1)
 
 
 def denormalize(K: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """Normalised coordinates (..., 2) to image points ``K [x, y, 1]`` (..., 2)."""
+    """Normalised coordinates (..., 2) to image points ``K [x, y, 1]`` (..., 2).
+
+    ``K`` (3, 3), or (M, 3, 3) per task for points (M, N, 2).
+    """
+    K = _per_task(K)
     m = np.asarray(m, dtype=float)
-    u = K[0, 0] * m[..., 0] + K[0, 1] * m[..., 1] + K[0, 2]
-    v = K[1, 1] * m[..., 1] + K[1, 2]
+    u = K[..., 0, 0] * m[..., 0] + K[..., 0, 1] * m[..., 1] + K[..., 0, 2]
+    v = K[..., 1, 1] * m[..., 1] + K[..., 1, 2]
     return np.stack([u, v], axis=-1)
 
 
@@ -194,50 +210,55 @@ def interaction_matrix_normalized(m: np.ndarray, Z: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    m : (N, 2) normalised image points.
-    Z : (N,) depths along the optical axis [m].
+    m : (N, 2) or (M, N, 2) normalised image points (one set per task).
+    Z : (N,) or (M, N) depths along the optical axis [m].
 
     Returns
     -------
-    (2N, 6) array.
+    (2N, 6) or (M, 2N, 6) array (rows ``u1, v1, u2, ...``).
     """
     m = np.asarray(m, dtype=float)
-    x, y = m[:, 0], m[:, 1]
+    x, y = m[..., 0], m[..., 1]
     iz = 1.0 / np.asarray(Z, dtype=float)
-    n = m.shape[0]
-    L = np.zeros((n, 2, 6))
-    L[:, 0, 0] = x * y
-    L[:, 0, 1] = -(1.0 + x * x)
-    L[:, 0, 2] = y
-    L[:, 0, 3] = -iz
-    L[:, 0, 5] = x * iz
-    L[:, 1, 0] = 1.0 + y * y
-    L[:, 1, 1] = -x * y
-    L[:, 1, 2] = -x
-    L[:, 1, 4] = -iz
-    L[:, 1, 5] = y * iz
-    return L.reshape(2 * n, 6)
+    L = np.zeros(m.shape[:-1] + (2, 6))
+    L[..., 0, 0] = x * y
+    L[..., 0, 1] = -(1.0 + x * x)
+    L[..., 0, 2] = y
+    L[..., 0, 3] = -iz
+    L[..., 0, 5] = x * iz
+    L[..., 1, 0] = 1.0 + y * y
+    L[..., 1, 1] = -x * y
+    L[..., 1, 2] = -x
+    L[..., 1, 4] = -iz
+    L[..., 1, 5] = y * iz
+    return L.reshape(m.shape[:-2] + (2 * m.shape[-2], 6))
 
 
 def interaction_matrix(K: np.ndarray, p: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """Interaction matrix in K's image coordinates, ``d/dt p = J [omega; v]``.
 
     For ``K = diag(f, f, 1)`` its rows are the paper's Section V block (with the columns
-    reordered to Drake's ``[omega; v]``).
+    reordered to Drake's ``[omega; v]``). Per point ``J = K[:2, :2] L`` with ``K`` upper
+    triangular (:func:`validate_intrinsics`), written out element-wise.
 
     Parameters
     ----------
-    K : (3, 3) intrinsics.
-    p : (N, 2) image points.
-    Z : (N,) depths [m].
+    K : (3, 3) intrinsics, or (M, 3, 3) per task.
+    p : (N, 2) or (M, N, 2) image points.
+    Z : (N,) or (M, N) depths [m].
 
     Returns
     -------
-    (2N, 6) array.
+    (2N, 6) or (M, 2N, 6) array.
     """
-    L = interaction_matrix_normalized(normalize(K, p), Z).reshape(-1, 2, 6)
-    K2 = K[:2, :2]
-    return np.einsum("ij,njk->nik", K2, L).reshape(-1, 6)
+    p = np.asarray(p, dtype=float)
+    L = interaction_matrix_normalized(normalize(K, p), Z)
+    L = L.reshape(L.shape[:-2] + (-1, 2, 6))  # (..., N, 2, 6)
+    K = _per_task(K)
+    J = np.empty_like(L)
+    J[..., 0, :] = K[..., 0, 0, None] * L[..., 0, :] + K[..., 0, 1, None] * L[..., 1, :]
+    J[..., 1, :] = K[..., 1, 1, None] * L[..., 1, :]
+    return J.reshape(L.shape[:-3] + (-1, 6))
 
 
 def inside_bounds(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
@@ -261,9 +282,7 @@ def bounds_margin(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
     -------
     (...,) margins in image units.
     """
-    b = np.asarray(image_bounds, dtype=float)
-    if b.ndim > 2:  # per task: broadcast over the point axis
-        b = b[..., None, :, :]
+    b = _per_task(image_bounds)
     p = np.asarray(p, dtype=float)
     du = np.minimum(p[..., 0] - b[..., 0, 0], b[..., 0, 1] - p[..., 0])
     dv = np.minimum(p[..., 1] - b[..., 1, 0], b[..., 1, 1] - p[..., 1])
@@ -285,13 +304,13 @@ def camera_image(K: np.ndarray, p_CP: np.ndarray) -> np.ndarray:
     -------
     (N, 2) or (M, N, 2) image points.
     """
-    K = np.asarray(K, dtype=float)
+    K = _per_task(K)
     Z = p_CP[..., 2]
     Z = np.where(np.abs(Z) < 1e-12, 1e-12, Z)
     mx, my = p_CP[..., 0] / Z, p_CP[..., 1] / Z
     image = np.empty(p_CP.shape[:-1] + (2,))
-    image[..., 0] = K[..., 0, 0, None] * mx + K[..., 0, 1, None] * my + K[..., 0, 2, None]
-    image[..., 1] = K[..., 1, 1, None] * my + K[..., 1, 2, None]
+    image[..., 0] = K[..., 0, 0] * mx + K[..., 0, 1] * my + K[..., 0, 2]
+    image[..., 1] = K[..., 1, 1] * my + K[..., 1, 2]
     return image
 
 

@@ -37,7 +37,12 @@ class NumpyLoopResult:
 
 
 def rk3_step(x: np.ndarray, V: np.ndarray, h: float) -> np.ndarray:
-    """One step of Kutta's third-order method on the pose kinematics (twist held constant)."""
+    """One step of Kutta's third-order method on the pose kinematics (twist held constant).
+
+    ``x`` (7,) or (M, 7) pose vectors, ``V`` (6,) or (M, 6) twists, ``h`` the step [s]: a stack
+    steps every task as alone (bit for bit; :func:`~vsdrake.math.se3.body_twist_pose_rate`
+    is element-wise per task).
+    """
     k1 = body_twist_pose_rate(x, V)
     k2 = body_twist_pose_rate(x + 0.5 * h * k1, V)
     k3 = body_twist_pose_rate(x - h * k1 + 2.0 * h * k2, V)

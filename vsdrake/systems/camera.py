@@ -180,15 +180,18 @@ class CameraProjection(LeafSystem):
         value.set_value((p_C, camera_image(self._K, p_C)))
 
     def _calc_features(self, context, output):
-        p = self._p_C.Eval(context)[1].reshape(self._M, -1)
+        p = self._p_C.Eval(context)[1]
         if self._noisy:
             frame = int(round(context.get_time() / self._period))
+            p = p.reshape(self._M, -1)
             p = p + self._noise_std * standard_normal_frames(self._streams, frame, p.shape[1])
         output.SetFromVector(p.reshape(-1))
 
     def _calc_depth(self, context, output):
-        output.SetFromVector(self._p_C.Eval(context)[0][..., 2].ravel())
+        Z = self._p_C.Eval(context)[0][..., 2]
+        output.SetFromVector(Z if self._M == 1 else Z.reshape(-1))
 
     def _calc_visible(self, context, output):
         p_C, image = self._p_C.Eval(context)
-        output.SetFromVector(visibility(self._K, p_C, self._bounds, image).ravel() * 1.0)
+        visible = visibility(self._K, p_C, self._bounds, image) * 1.0
+        output.SetFromVector(visible if self._M == 1 else visible.reshape(-1))
