@@ -69,7 +69,8 @@ def _eval(cam, ctx, t):
 
 
 def _single(args, m):
-    return {k: (v[m] if k != "seed" else v[m]) for k, v in args.items()}
+    """Task m's arguments, each as one task's value."""
+    return {k: v[m] for k, v in args.items()}
 
 
 def test_batched_camera_equals_single_cameras():

@@ -19,11 +19,11 @@ from ..math.projection import (
 __all__ = ["CameraProjection"]
 
 
-def _per_task(name: str, value, single_ndim: int, single_shape: tuple | None = None):
-    """``(value, M or None)``: ``value`` is one task's (``None``) or stacked per task."""
+def _task_count(name: str, value, single_ndim: int, single_shape: tuple | None = None):
+    """The number of tasks M of a stacked argument, or None for one task's value."""
     ndim = np.ndim(value)
     if ndim not in (single_ndim, single_ndim + 1):
-        shape = "a scalar" if single_ndim == 0 else f"shape {single_shape}"
+        shape = {0: "a scalar", 2: f"shape {single_shape or '(N, 3)'}"}[single_ndim]
         raise ValueError(
             f"CameraProjection: {name} must be one task's value ({shape}) or stacked per task "
             f"(a leading task axis), got shape {np.shape(value)}"
@@ -87,12 +87,12 @@ class CameraProjection(LeafSystem):
         super().__init__()
         seed = np.asarray(seed, dtype=object) if np.ndim(seed) else seed
         sizes = {
-            "K": _per_task("K", K, 2, (3, 3)),
-            "points_O": _per_task("points_O", points_O, 2),
-            "X_WO": _per_task("X_WO", X_WO, 2, (4, 4)),
-            "image_bounds": _per_task("image_bounds", image_bounds, 2, (2, 2)),
-            "noise_std": _per_task("noise_std", noise_std, 0),
-            "seed": _per_task("seed", seed, 0),
+            "K": _task_count("K", K, 2, (3, 3)),
+            "points_O": _task_count("points_O", points_O, 2),
+            "X_WO": _task_count("X_WO", X_WO, 2, (4, 4)),
+            "image_bounds": _task_count("image_bounds", image_bounds, 2, (2, 2)),
+            "noise_std": _task_count("noise_std", noise_std, 0),
+            "seed": _task_count("seed", seed, 0),
         }
         stacked = {name: m for name, m in sizes.items() if m is not None}
         if len(set(stacked.values())) > 1:
