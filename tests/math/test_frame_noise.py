@@ -84,6 +84,8 @@ def test_a_row_is_the_seed_alone_bitwise():
     np.testing.assert_array_equal(frame_noise_batch(0.25, seeds, 5, 12), 0.25 * long)
     np.testing.assert_array_equal(frame_noise(0.0, 3, 5, 4), np.zeros(4))
     assert np.all(np.isfinite(long))
+    with pytest.raises(ValueError, match="noise streams"):
+        standard_normal_frames(noise_streams(seeds, 4), 5, 6)
 
 
 def test_streams_differ_between_seeds_and_frames():

@@ -14,9 +14,9 @@ Construction (SplitMix64 streams, Box–Muller):
    ``b_k = fmix(k mod 2**64)``.
 3. Entry pair ``j`` uses the SplitMix64 stream started at ``s = a_m + b_k``: the words
    ``r = mix(s + (2j + 1) G)`` and ``r' = mix(s + (2j + 2) G)`` (mod ``2**64``), turned into
-   uniforms in (0, 1) with 53 bits, ``u = ((r >> 11) + 1/2) 2**-53`` (and ``u'`` from ``r'``).
-4. Box–Muller: entry ``2j`` is ``sqrt(-2 ln u) cos(2 pi u')``, entry ``2j + 1`` is
-   ``sqrt(-2 ln u) sin(2 pi u')``.
+   53-bit uniforms in [0, 1), ``u = (r >> 11) 2**-53`` (and ``u'`` from ``r'``), exactly.
+4. Box–Muller: entry ``2j`` is ``sqrt(-2 ln(1 - u)) cos(2 pi u')``, entry ``2j + 1`` is
+   ``sqrt(-2 ln(1 - u)) sin(2 pi u')`` (``1 - u`` is in (0, 1]: always finite).
 
 All arithmetic is element-wise (no reduction over the task axis), so a row of a batch equals
 the same seed drawn alone, bit for bit.
@@ -135,11 +135,12 @@ def standard_normal_frames(streams: np.ndarray, frame: int, size: int) -> np.nda
     size : number of samples per task, ``<= W``.
     """
     words = 2 * ((int(size) + 1) // 2)
+    if streams.shape[1] < words:
+        raise ValueError(f"noise streams for {streams.shape[1]} samples, {size} asked for")
     r = _mix(streams[:, :words] + np.uint64(_fmix_int(int(frame))))
     u = (r >> _S11).astype(float)
-    u *= _U53
-    u += 0.5 * _U53  # in (0, 1): ln(u) is finite
-    radius = np.sqrt(-2.0 * np.log(u[:, 0::2]))
+    u *= _U53  # 53-bit uniforms in [0, 1), exact
+    radius = np.sqrt(-2.0 * np.log(1.0 - u[:, 0::2]))  # 1 - u in (0, 1], exact: ln finite
     angle = (2.0 * np.pi) * u[:, 1::2]
     out = np.empty_like(u)
     np.multiply(radius, np.cos(angle), out=out[:, 0::2])
