@@ -103,28 +103,35 @@ class CameraProjection(LeafSystem):
             )
         self._M = M = next(iter(stacked.values()), 1)
 
-        def tasks(name, value):  # the argument per task, with its name for messages
+        def checked(name, value, check):  # (M, ...) per task; a shared value checked once
             if sizes[name] is None:
-                return [(name, value)] * M
-            return [(f"{name}[{m}]", value[m]) for m in range(M)]
+                return np.array([check(value, name)] * M)
+            return np.array([check(v, f"{name}[{m}]") for m, v in enumerate(value)])
 
-        K = np.array([validate_intrinsics(k, n) for n, k in tasks("K", K)])
-        P = np.array([validate_target_points(p, n) for n, p in tasks("points_O", points_O)])
-        X = np.array([np.asarray(x, dtype=float) for _, x in tasks("X_WO", X_WO)])
-        bounds = np.array([np.asarray(b, dtype=float) for _, b in tasks("image_bounds",
-                                                                        image_bounds)])
-        for name, value in (("X_WO", X), ("image_bounds", bounds)):
+        def finite(value, name):
+            value = np.asarray(value, dtype=float)
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"CameraProjection: {name} contains NaN or inf")
-        std = np.array([float(s) for _, s in tasks("noise_std", noise_std)])
-        bad = [f"{n}={s}" for (n, _), s in zip(tasks("noise_std", noise_std), std, strict=True)
-               if not (np.isfinite(s) and s >= 0.0)]
-        if bad:
-            raise ValueError(f"noise_std must be >= 0, got {', '.join(bad)}")
-        try:
-            seeds = seed_array([s for _, s in tasks("seed", seed)])
-        except ValueError as err:
-            raise ValueError(f"CameraProjection: seed: {err}") from None
+            return value
+
+        def std_of(value, name):
+            value = float(value)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"noise_std must be >= 0, got {name}={value}")
+            return value
+
+        def seed_of(value, name):
+            try:
+                return seed_array(value)[0]
+            except ValueError as err:
+                raise ValueError(f"CameraProjection: {name}: {err}") from None
+
+        K = checked("K", K, validate_intrinsics)
+        P = checked("points_O", points_O, validate_target_points)
+        X = checked("X_WO", X_WO, finite)
+        bounds = checked("image_bounds", image_bounds, finite)
+        std = checked("noise_std", noise_std, std_of)
+        seeds = checked("seed", seed, seed_of).astype(np.uint64)
         if not period_s > 0.0:
             raise ValueError(f"period_s must be > 0, got {period_s}")
         self._period = float(period_s)
