@@ -273,7 +273,7 @@ def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     one = q.ndim == 1
-    w, x, y, z = q if one else np.moveaxis(q, -1, 0)
+    w, x, y, z = (q[0], q[1], q[2], q[3]) if one else np.moveaxis(q, -1, 0)
     s = 2.0 / (w * w + x * x + y * y + z * z)
     sx, sy, sz = s * x, s * y, s * z
     wx, wy, wz = w * sx, w * sy, w * sz
@@ -351,8 +351,12 @@ def body_twist_pose_rate(x: np.ndarray, V_C: np.ndarray, unit_gain: float = 1.0)
     """
     x, V_C = np.asarray(x), np.asarray(V_C)
     one = x.ndim == 1 and V_C.ndim == 1  # scalars (fast scalar arithmetic), else (M,) rows
-    w, x1, y1, z1 = (x[0], x[1], x[2], x[3]) if one else np.moveaxis(x[..., :4], -1, 0)
-    ox, oy, oz, vx, vy, vz = V_C if one else np.moveaxis(V_C, -1, 0)
+    if one:
+        w, x1, y1, z1 = x[0], x[1], x[2], x[3]
+        ox, oy, oz, vx, vy, vz = V_C[0], V_C[1], V_C[2], V_C[3], V_C[4], V_C[5]
+    else:
+        w, x1, y1, z1 = np.moveaxis(x[..., :4], -1, 0)
+        ox, oy, oz, vx, vy, vz = np.moveaxis(V_C, -1, 0)
     n2 = w * w + x1 * x1 + y1 * y1 + z1 * z1
     c = unit_gain * (1.0 - n2)
     dq = (
