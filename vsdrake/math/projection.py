@@ -11,8 +11,8 @@ Batches: the camera-model functions (:func:`points_in_camera`, :func:`camera_pos
 :func:`interaction_matrix_normalized`) take an optional leading task axis: points
 ``(M, N, 3)`` or ``(M, N, 2)`` with per-task poses ``(M, 4, 4)``, intrinsics ``(M, 3, 3)`` and
 bounds ``(M, 2, 2)`` (or one shared value, broadcast). A single task is the same code without
-the axis. Every operation is element-wise or a per-task
-matrix product, so a task's values do not depend on its batch-mates (bit for bit).
+the axis. Every operation is element-wise or a per-task matrix product, so a task's values do
+not depend on its batch-mates (bit for bit).
 :func:`frame_noise` is one task of :func:`vsdrake.math.noise.frame_noise_batch`.
 """
 
@@ -210,12 +210,12 @@ def interaction_matrix_normalized(m: np.ndarray, Z: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    m : (N, 2) or (M, N, 2) normalised image points (one set per task).
-    Z : (N,) or (M, N) depths along the optical axis [m].
+    m : (..., N, 2) normalised image points (leading axes: a stack of images, e.g. tasks).
+    Z : (..., N) depths along the optical axis [m].
 
     Returns
     -------
-    (2N, 6) or (M, 2N, 6) array (rows ``u1, v1, u2, ...``).
+    (..., 2N, 6) array.
     """
     m = np.asarray(m, dtype=float)
     x, y = m[..., 0], m[..., 1]
@@ -243,22 +243,25 @@ def interaction_matrix(K: np.ndarray, p: np.ndarray, Z: np.ndarray) -> np.ndarra
 
     Parameters
     ----------
-    K : (3, 3) intrinsics, or (M, 3, 3) per task.
-    p : (N, 2) or (M, N, 2) image points.
+    K : (3, 3) intrinsics, or (M, 3, 3) per image of a stack.
+    p : (N, 2) image points, or (M, N, 2) for a stack of M images.
     Z : (N,) or (M, N) depths [m].
 
     Returns
     -------
-    (2N, 6) or (M, 2N, 6) array.
+    (2N, 6) array, or (M, 2N, 6).
     """
-    p = np.asarray(p, dtype=float)
+    K = np.asarray(K, dtype=float)
     L = interaction_matrix_normalized(normalize(K, p), Z)
-    L = L.reshape(L.shape[:-2] + (-1, 2, 6))  # (..., N, 2, 6)
-    K = _per_task(K)
-    J = np.empty_like(L)
-    J[..., 0, :] = K[..., 0, 0, None] * L[..., 0, :] + K[..., 0, 1, None] * L[..., 1, :]
-    J[..., 1, :] = K[..., 1, 1, None] * L[..., 1, :]
-    return J.reshape(L.shape[:-3] + (-1, 6))
+    if K.ndim == 2:
+        fx, s, fy = K[0, 0], K[0, 1], K[1, 1]
+    else:  # per-image intrinsics
+        fx, s, fy = (K[:, None, None, i, j] for i, j in ((0, 0), (0, 1), (1, 1)))
+    L = L.reshape(L.shape[:-2] + (-1, 2, 6))
+    out = np.empty_like(L)
+    out[..., 0, :] = fx * L[..., 0, :] + s * L[..., 1, :]
+    out[..., 1, :] = fy * L[..., 1, :]
+    return out.reshape(L.shape[:-3] + (-1, 6))
 
 
 def inside_bounds(p: np.ndarray, image_bounds: np.ndarray) -> np.ndarray:
