@@ -19,11 +19,11 @@ from ..math.projection import (
 __all__ = ["CameraProjection"]
 
 
-def _per_task(name: str, value, single_ndim: int, single_shape: tuple | None = None):
-    """``(value, M or None)``: ``value`` is one task's (``None``) or stacked per task."""
+def _task_count(name: str, value, single_ndim: int, single_shape: tuple | None = None):
+    """The number of tasks M of a stacked argument, or None for one task's value."""
     ndim = np.ndim(value)
     if ndim not in (single_ndim, single_ndim + 1):
-        shape = "a scalar" if single_ndim == 0 else f"shape {single_shape}"
+        shape = {0: "a scalar", 2: f"shape {single_shape or '(N, 3)'}"}[single_ndim]
         raise ValueError(
             f"CameraProjection: {name} must be one task's value ({shape}) or stacked per task "
             f"(a leading task axis), got shape {np.shape(value)}"
@@ -87,12 +87,12 @@ class CameraProjection(LeafSystem):
         super().__init__()
         seed = np.asarray(seed, dtype=object) if np.ndim(seed) else seed
         sizes = {
-            "K": _per_task("K", K, 2, (3, 3)),
-            "points_O": _per_task("points_O", points_O, 2),
-            "X_WO": _per_task("X_WO", X_WO, 2, (4, 4)),
-            "image_bounds": _per_task("image_bounds", image_bounds, 2, (2, 2)),
-            "noise_std": _per_task("noise_std", noise_std, 0),
-            "seed": _per_task("seed", seed, 0),
+            "K": _task_count("K", K, 2, (3, 3)),
+            "points_O": _task_count("points_O", points_O, 2),
+            "X_WO": _task_count("X_WO", X_WO, 2, (4, 4)),
+            "image_bounds": _task_count("image_bounds", image_bounds, 2, (2, 2)),
+            "noise_std": _task_count("noise_std", noise_std, 0),
+            "seed": _task_count("seed", seed, 0),
         }
         stacked = {name: m for name, m in sizes.items() if m is not None}
         if len(set(stacked.values())) > 1:
@@ -103,28 +103,35 @@ class CameraProjection(LeafSystem):
             )
         self._M = M = next(iter(stacked.values()), 1)
 
-        def tasks(name, value):  # the argument per task, with its name for messages
+        def checked(name, value, check):  # (M, ...) per task; a shared value checked once
             if sizes[name] is None:
-                return [(name, value)] * M
-            return [(f"{name}[{m}]", value[m]) for m in range(M)]
+                return np.array([check(value, name)] * M)
+            return np.array([check(v, f"{name}[{m}]") for m, v in enumerate(value)])
 
-        K = np.array([validate_intrinsics(k, n) for n, k in tasks("K", K)])
-        P = np.array([validate_target_points(p, n) for n, p in tasks("points_O", points_O)])
-        X = np.array([np.asarray(x, dtype=float) for _, x in tasks("X_WO", X_WO)])
-        bounds = np.array([np.asarray(b, dtype=float) for _, b in tasks("image_bounds",
-                                                                        image_bounds)])
-        for name, value in (("X_WO", X), ("image_bounds", bounds)):
+        def finite(value, name):
+            value = np.asarray(value, dtype=float)
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"CameraProjection: {name} contains NaN or inf")
-        std = np.array([float(s) for _, s in tasks("noise_std", noise_std)])
-        bad = [f"{n}={s}" for (n, _), s in zip(tasks("noise_std", noise_std), std, strict=True)
-               if not (np.isfinite(s) and s >= 0.0)]
-        if bad:
-            raise ValueError(f"noise_std must be >= 0, got {', '.join(bad)}")
-        try:
-            seeds = seed_array([s for _, s in tasks("seed", seed)])
-        except ValueError as err:
-            raise ValueError(f"CameraProjection: seed: {err}") from None
+            return value
+
+        def std_of(value, name):
+            value = float(value)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"noise_std must be >= 0, got {name}={value}")
+            return value
+
+        def seed_of(value, name):
+            try:
+                return seed_array(value)[0]
+            except ValueError as err:
+                raise ValueError(f"CameraProjection: {name}: {err}") from None
+
+        K = checked("K", K, validate_intrinsics)
+        P = checked("points_O", points_O, validate_target_points)
+        X = checked("X_WO", X_WO, finite)
+        bounds = checked("image_bounds", image_bounds, finite)
+        std = checked("noise_std", noise_std, std_of)
+        seeds = checked("seed", seed, seed_of).astype(np.uint64)
         if not period_s > 0.0:
             raise ValueError(f"period_s must be > 0, got {period_s}")
         self._period = float(period_s)
@@ -180,15 +187,18 @@ class CameraProjection(LeafSystem):
         value.set_value((p_C, camera_image(self._K, p_C)))
 
     def _calc_features(self, context, output):
-        p = self._p_C.Eval(context)[1].reshape(self._M, -1)
+        p = self._p_C.Eval(context)[1]
         if self._noisy:
             frame = int(round(context.get_time() / self._period))
+            p = p.reshape(self._M, -1)
             p = p + self._noise_std * standard_normal_frames(self._streams, frame, p.shape[1])
         output.SetFromVector(p.reshape(-1))
 
     def _calc_depth(self, context, output):
-        output.SetFromVector(self._p_C.Eval(context)[0][..., 2].ravel())
+        Z = self._p_C.Eval(context)[0][..., 2]
+        output.SetFromVector(Z if self._M == 1 else Z.reshape(-1))
 
     def _calc_visible(self, context, output):
         p_C, image = self._p_C.Eval(context)
-        output.SetFromVector(visibility(self._K, p_C, self._bounds, image).ravel() * 1.0)
+        visible = visibility(self._K, p_C, self._bounds, image) * 1.0
+        output.SetFromVector(visible if self._M == 1 else visible.reshape(-1))
