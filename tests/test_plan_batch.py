@@ -11,7 +11,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from tests.geometry import PAPER_K, random_task, relative_geometry
+from tests.geometry import PAPER_K, PIXEL_K, random_task, relative_geometry
 from vsdrake.math.optimized_path import PathProblem, SplinePath
 from vsdrake.math.paths import PATH_FAMILIES, make_path
 from vsdrake.math.plan_batch import PlanBatch
@@ -68,6 +68,8 @@ def plans():
                                                  families=(fam,))  # fmt: skip
             except (PlanningError, ValueError):
                 pass
+    P, Xi, Xf, Xa, p_i, p_f, p_a = random_task(rng, PIXEL_K)  # another K, pixel units
+    out["pixel"] = plan_from_images(PIXEL_K, p_i, p_f, p_a)[0]
     suite = paper_suite()
     for task in suite.tasks:  # end-corrected plans from images
         out[task.name] = _from_measurements(scenario_from_task(suite, task).measurements)
