@@ -183,13 +183,17 @@ def test_twist_matches_the_single_plan_twist_and_the_analytic_rates(plans):
                                    err_msg=names[k])  # fmt: skip
 
 
-def test_a_batch_needs_plans_with_the_same_number_of_points(plans):
+def test_a_batch_needs_plans_with_the_same_number_of_points_and_a_tau_per_task(plans):
     with pytest.raises(ValueError, match="at least one plan"):
         PlanBatch([])
     five = dataclasses.replace(plans["screw"], m_initial=np.vstack([plans["screw"].m_initial,
                                                                     [[0.0, 0.0, 1.0]]]))
     with pytest.raises(ValueError, match="same number of points"):
         PlanBatch([plans["screw"], five])
+    two = PlanBatch([plans["screw"], plans["long"]])
+    for method in (two.reference, two.twist):
+        with pytest.raises(ValueError, match=r"tau must have shape \(2,\)"):
+            method(np.zeros(3))
 
 
 def _simulate(planner, t_end, T, active=None, scale=None):

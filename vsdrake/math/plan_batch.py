@@ -339,6 +339,8 @@ class PlanBatch:
         scaled reference position ``t_d / d_i`` and ``q_d`` (M, 4) the unit quaternion
         ``[w, x, y, z]`` of ``R_d`` (continuous along the path: ``w`` may be negative).
         """
+        if np.shape(tau) != self.inv_duration.shape:
+            raise ValueError(f"tau must have shape ({self.num_tasks},), got {np.shape(tau)}")
         s, sdot = quintic_law(tau, self.inv_duration)
         groups = self._groups
         if groups[0].idx is None:
@@ -367,6 +369,8 @@ class PlanBatch:
         nominal time law [rad/s, 1/s]: central differences of the pose over ``[max(0, tau -
         h), min(1, tau + h)]`` (the axis-angle of ``R_d(t0)^T R_d(t1)``, and ``R_d(tau)^T
         (p(t1) - p(t0))``, over ``(t1 - t0) t_f``); zero for a zero duration."""
+        if np.shape(tau) != self.inv_duration.shape:
+            raise ValueError(f"tau must have shape ({self.num_tasks},), got {np.shape(tau)}")
         tau = np.minimum(np.maximum(np.asarray(tau, dtype=float), 0.0), 1.0)
         t0, t1 = np.maximum(0.0, tau - h), np.minimum(1.0, tau + h)
         R, p = self.poses(np.stack([t0, t1, tau]))
