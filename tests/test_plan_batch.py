@@ -14,7 +14,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from tests.geometry import PAPER_K, PIXEL_K, random_task, relative_geometry
 from vsdrake.math.optimized_path import PathProblem, SplinePath
 from vsdrake.math.paths import PATH_FAMILIES, make_path
-from vsdrake.math.plan_batch import PlanBatch
+from vsdrake.math.plan_batch import _F_OF_AB, PlanBatch
 from vsdrake.math.plan_images import EndCorrectedPlan, plan_from_images
 from vsdrake.math.planning import ImagePlan, PlanningError, plan_image_trajectory
 from vsdrake.math.projection import normalize
@@ -83,6 +83,18 @@ def plans():
     assert isinstance(out["optimized"], EndCorrectedPlan)
     assert isinstance(out["optimized"].path, SplinePath)
     return out
+
+
+def test_the_trigonometric_rows_span_the_bilinear_terms():
+    rng = np.random.default_rng(9)
+    s, phi = rng.uniform(0, 1, 50), rng.uniform(-7, 7, 50)
+    c, sn, ch, sh = np.cos(phi), np.sin(phi), np.cos(phi / 2), np.sin(phi / 2)
+    a = np.stack([np.ones(50), sn, 1 - c], 1)
+    b = np.stack([np.ones(50), 1 - c, s, c, ch, sn, sh], 1)
+    f = np.stack([np.ones(50), s, c, np.cos(2 * phi), ch, np.cos(1.5 * phi), sn,
+                  np.sin(2 * phi), sh, np.sin(1.5 * phi), s * c, s * sn], 1)  # fmt: skip
+    np.testing.assert_allclose(f @ _F_OF_AB, (a[:, :, None] * b[:, None, :]).reshape(50, 21),
+                               rtol=0, atol=1e-14)  # fmt: skip
 
 
 def _mixed(plans, M, seed):

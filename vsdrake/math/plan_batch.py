@@ -19,8 +19,10 @@ The math (docs/method.md §6), per task: the quintic law ``s(tau)``, ``ds/dt``; 
   ``G = S [q, u x q, tau_par]`` (``S`` the mirror or I; the straight line is ``G = [0, 0,
   tau]``). Then ``K q_j``, ``K dq_j/ds``, ``R_d``, ``p`` and ``q_d`` are all bilinear in the
   coefficient rows ``a = [1, sin phi, 1 - cos phi]`` (rotation) and ``b = [1, 1 - cos phi, s,
-  cos phi, cos phi/2, sin phi, sin phi/2]`` (translation, half angles): one stacked product
-  ``(a b^T) T`` with a per-task table ``T`` (21, 6N + 16) made at construction.
+  cos phi, cos phi/2, sin phi, sin phi/2]`` (translation, half angles); by the product-to-sum
+  identities ``a b^T`` is linear in 12 terms ``f(s)`` (:data:`_F_OF_AB`), so every output is
+  one stacked product ``f(s) T`` with a per-task table ``T`` (12, 6N + 16) made at
+  construction.
 - Optimised spline paths (:mod:`vsdrake.math.optimized_path`): grouped by knot vector; on each
   knot span the spline ``[p, r]`` is a polynomial, tabulated per task at construction, so a
   group costs one span look-up and one stacked product, plus the SO(3) maps of ``r``.
@@ -43,6 +45,7 @@ from .paths import cross3
 from .se3 import skew
 
 __all__ = ["PlanBatch", "Reference", "quintic_law"]
+
 
 class Reference(NamedTuple):
     """The reference at one instant: from :meth:`PlanBatch.reference` with a leading task axis
