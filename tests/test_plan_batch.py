@@ -11,10 +11,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from tests.geometry import PAPER_K, random_task, relative_geometry
+from tests.geometry import PAPER_K, PIXEL_K, random_task, relative_geometry
 from vsdrake.math.optimized_path import PathProblem, SplinePath
 from vsdrake.math.paths import PATH_FAMILIES, make_path
-from vsdrake.math.plan_batch import PlanBatch
+from vsdrake.math.plan_batch import _F_OF_AB, PlanBatch
 from vsdrake.math.plan_images import EndCorrectedPlan, plan_from_images
 from vsdrake.math.planning import ImagePlan, PlanningError, plan_image_trajectory
 from vsdrake.math.projection import normalize
@@ -68,6 +68,8 @@ def plans():
                                                  families=(fam,))  # fmt: skip
             except (PlanningError, ValueError):
                 pass
+    P, Xi, Xf, Xa, p_i, p_f, p_a = random_task(rng, PIXEL_K)  # another K, pixel units
+    out["pixel"] = plan_from_images(PIXEL_K, p_i, p_f, p_a)[0]
     suite = paper_suite()
     for task in suite.tasks:  # end-corrected plans from images
         out[task.name] = _from_measurements(scenario_from_task(suite, task).measurements)
@@ -81,6 +83,18 @@ def plans():
     assert isinstance(out["optimized"], EndCorrectedPlan)
     assert isinstance(out["optimized"].path, SplinePath)
     return out
+
+
+def test_the_trigonometric_rows_span_the_bilinear_terms():
+    rng = np.random.default_rng(9)
+    s, phi = rng.uniform(0, 1, 50), rng.uniform(-7, 7, 50)
+    c, sn, ch, sh = np.cos(phi), np.sin(phi), np.cos(phi / 2), np.sin(phi / 2)
+    a = np.stack([np.ones(50), sn, 1 - c], 1)
+    b = np.stack([np.ones(50), 1 - c, s, c, ch, sn, sh], 1)
+    f = np.stack([np.ones(50), s, c, np.cos(2 * phi), ch, np.cos(1.5 * phi), sn,
+                  np.sin(2 * phi), sh, np.sin(1.5 * phi), s * c, s * sn], 1)  # fmt: skip
+    np.testing.assert_allclose(f @ _F_OF_AB, (a[:, :, None] * b[:, None, :]).reshape(50, 21),
+                               rtol=0, atol=1e-14)  # fmt: skip
 
 
 def _mixed(plans, M, seed):
@@ -181,13 +195,17 @@ def test_twist_matches_the_single_plan_twist_and_the_analytic_rates(plans):
                                    err_msg=names[k])  # fmt: skip
 
 
-def test_a_batch_needs_plans_with_the_same_number_of_points(plans):
+def test_a_batch_needs_plans_with_the_same_number_of_points_and_a_tau_per_task(plans):
     with pytest.raises(ValueError, match="at least one plan"):
         PlanBatch([])
     five = dataclasses.replace(plans["screw"], m_initial=np.vstack([plans["screw"].m_initial,
                                                                     [[0.0, 0.0, 1.0]]]))
     with pytest.raises(ValueError, match="same number of points"):
         PlanBatch([plans["screw"], five])
+    two = PlanBatch([plans["screw"], plans["long"]])
+    for method in (two.reference, two.twist):
+        with pytest.raises(ValueError, match=r"tau must have shape \(2,\)"):
+            method(np.zeros(3))
 
 
 def _simulate(planner, t_end, T, active=None, scale=None):
