@@ -43,9 +43,11 @@ class TaskTermination(LeafSystem):
     - ``depth`` (M*N), ``visible`` (M*N): the camera's true depths [m] and visibility flags.
     - ``feature_error`` (M*2N): the controller's image error ``x_d - x`` (its last update).
     - ``plan_phase`` (M): each reference's normalised time (unconnected: 1, no plan).
-    - ``active`` (M): 1 while a task runs, 0 from the frame at which it ended (computed from
-      the state and the inputs of that frame, so the controller and the planner freeze the
-      task at that very frame).
+    - ``active`` (M): 1 while a task runs, 0 from the frame at which it ended. The record is
+      updated by an unrestricted update at every frame, which Drake handles before the
+      discrete updates of the same instant, so the controller and the planner read the
+      decision of that very frame and freeze the task there; the port depends on the record
+      only (no direct feedthrough from the camera).
 
     The stop rule is an abstract parameter (:class:`~vsdrake.math.termination.TerminationParams`,
     set per run with :meth:`configure`; by default no task ends) and the per-task record an
@@ -69,7 +71,9 @@ class TaskTermination(LeafSystem):
         self._visible = self.DeclareVectorInputPort("visible", M * n)
         self._error = self.DeclareVectorInputPort("feature_error", M * 2 * n)
         self._phase = self.DeclareVectorInputPort("plan_phase", M)
-        self.DeclareVectorOutputPort("active", M, self._calc_active)
+        self.DeclareVectorOutputPort(  # the record only: no feedthrough (see the docstring)
+            "active", M, self._calc_active,
+            prerequisites_of_calc={self.abstract_state_ticket(self._record)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
 
     @property
@@ -104,7 +108,7 @@ class TaskTermination(LeafSystem):
                                  self._visible.Eval(context).reshape(M, -1), phase, error)
 
     def _calc_active(self, context, output):
-        output.SetFromVector((self.checked_state(context).code == RUNNING) * 1.0)
+        output.SetFromVector((self.record(context).code == RUNNING) * 1.0)
 
     def _update(self, context, state):
         state.get_mutable_abstract_state(self._record).set_value(self.checked_state(context))
