@@ -29,7 +29,7 @@ __all__ = ["BATCH_SIZES", "BENCH_TASK", "LoopCost", "batched_drake_loop_cost",
            "format_batched"]
 
 #: The batch sizes measured by default (``vsdrake bench --batch-sizes``).
-BATCH_SIZES = (1, 10, 100, 1000)
+BATCH_SIZES = (1, 10, 100, 200, 1000)
 #: The built-in paper task every loop of the batched figures carries (M copies of it).
 BENCH_TASK = "paper_sim1"
 #: ``cost(method, M, *, t_end) -> seconds per task-step`` of one run.

@@ -71,11 +71,10 @@ def add_bench_parser(sub) -> None:
     b.add_argument("--repeats", type=int, default=7, help="repetitions per figure")
     b.add_argument("--sim-time", type=float, default=8.0, help="simulated seconds per loop run")
     b.add_argument("--samples", type=int, default=1000, help="plan samples for the planner cost")
-    b.add_argument("--batch-sizes", default="1,10,100,1000", metavar="M1,M2,...",
+    b.add_argument("--batch-sizes", default="1,10,100,200,1000", metavar="M1,M2,...",
                    help="tasks per closed loop of the batched figures: us per task-step of "
-                        "the Drake and numpy loops, planned and classical (default "
-                        "%(default)s; a size the batched loop cannot run yet is reported as "
-                        "unavailable)")
+                        "the Drake and numpy loops carrying M copies of the paper task, "
+                        "planned and classical (default %(default)s)")
     b.add_argument("--suite-tasks", type=int, default=1000,
                    help="wall time of `run` (planned, --workers, default --batch) on a random "
                         "suite of this many tasks (default %(default)s; 0: skip)")
