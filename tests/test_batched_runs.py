@@ -281,8 +281,8 @@ def test_sweep_runs_every_grid_point_in_batches(tmp_path, monkeypatch):
     import vsdrake.app.sweep as sweep
 
     def stub_run_suite(suite, config, out, **kw):
-        return run_suite(suite, config, out, **dict(kw, workers=0, task_fn=task_stub,
-                                                     batch_fn=batch_stub))
+        return run_suite(suite, config, out, **dict(kw, workers=0, executor=None,
+                                                     task_fn=task_stub, batch_fn=batch_stub))
 
     monkeypatch.setattr(sweep, "run_suite", stub_run_suite)
     _clear()
@@ -290,3 +290,23 @@ def test_sweep_runs_every_grid_point_in_batches(tmp_path, monkeypatch):
     out = sweep.run_sweep(fake_suite(3), RunConfig(), grid, tmp_path / "sw", batch=2)
     assert BATCHES == [("t0", "t1")] * 2 and CALLS == ["t0", "t1", "t2"] * 2
     assert [r["summary"]["tasks"] for r in out["rows"]] == [3, 3]
+
+
+def test_a_sweep_starts_its_worker_processes_once(tmp_path, monkeypatch):
+    """Every grid point runs on the same local pool (each new pool would pay the workers'
+    start-up again)."""
+    import dataclasses
+
+    import vsdrake.app.batch as batch_module
+    import vsdrake.app.sweep as sweep
+
+    made = []
+    original = batch_module._process_pool
+    monkeypatch.setattr(batch_module, "_process_pool",
+                        lambda *a, **k: made.append(a) or original(*a, **k))
+    roll = builtin_suite("roll")
+    suite = dataclasses.replace(roll, tasks=roll.tasks[:2])
+    grid = sweep.SweepGrid(["planned"], [0.0, 1e-6], noise_in_px=False)
+    out = sweep.run_sweep(suite, RunConfig(), grid, tmp_path / "sw", workers=1)
+    assert len(made) == 1
+    assert [r["summary"]["converged"] for r in out["rows"]] == [2, 2]

@@ -190,28 +190,77 @@ def run_sweep(suite: TaskSuite, base: RunConfig, grid: SweepGrid, out: str | os.
 
     out = Path(out)
     rows = []
-    for method, focal, pp, noise in grid.points():
-        config = replace(
-            base, method=method, focal_error=focal, principal_point_error=(pp, pp),
-            noise_std=None if grid.noise_in_px else noise,
-            noise_px=noise if grid.noise_in_px else None,
-        )
-        label = point_label(method, noise, focal, pp, grid.noise_in_px)
-        path = out / "runs" / f"{label}.json"
-        results = run_suite(suite, config, path, workers=workers, scheduler=scheduler,
-                            resume=resume, on_result=on_result, batch=batch)
-        summary = summarize_point(results, grid.within)
-        rows.append({"method": method, "noise": noise, "focal_error": focal,
-                     "principal_point_error": pp, "results": str(path), "summary": summary})
-        log.info("%s: %d/%d converged", label, summary["converged"], summary["tasks"])
-        if on_point is not None:
-            on_point(label, summary)
+    pools = _SharedPool(workers if scheduler is None and workers > 0 else 0)
+    kw = {"scheduler": scheduler, "resume": resume, "batch": batch, "workers": workers,
+          "on_result": on_result, "on_point": on_point}
+    try:
+        for point in grid.points():  # (measured: running the points at once on the shared
+            # pool gains nothing; the workers are busy either way)
+            rows.append(_run_point(suite, base, grid, out, point, pools.get(), **kw))
+    except BaseException:
+        pools.terminate()
+        raise
+    finally:
+        pools.close()
     md = out / "sweep.md"
     md.write_text(sweep_table(rows, grid.noise_in_px), encoding="utf-8")
     js = write_json(out / "sweep.json", {"noise_unit": "px" if grid.noise_in_px else "K",
                                          "tasks": len(suite), "rows": rows})
     plot = plot_sweep(rows, out / "sweep.png", noise_in_px=grid.noise_in_px)
     return {"rows": rows, "markdown": md, "json": js, "plot": plot}
+
+
+class _SharedPool:
+    """One local process pool for every grid point (a new pool per point would pay the
+    workers' start-up, about a second each, at every point); replaced if it breaks."""
+
+    def __init__(self, workers: int):
+        self.workers, self.pool = workers, None
+
+    def get(self):
+        if not self.workers:
+            return None
+        if self.pool is None or getattr(self.pool, "_broken", False):
+            from vsdrake.app.batch import TASKS_PER_WORKER_PROCESS, _process_pool
+
+            if self.pool is not None:
+                self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool = _process_pool(self.workers, TASKS_PER_WORKER_PROCESS)
+        return self.pool
+
+    def terminate(self):
+        if self.pool is not None:
+            from vsdrake.app.batch import _terminate_workers
+
+            _terminate_workers(self.pool)
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+
+
+def _run_point(suite, base, grid, out, point, executor, *, scheduler, resume, on_result,
+               on_point, batch, workers) -> dict:
+    """Run one grid point (a ``run`` of the suite on ``executor``, or its own executor if
+    None) and return its row."""
+    method, focal, pp, noise = point
+    config = replace(
+        base, method=method, focal_error=focal, principal_point_error=(pp, pp),
+        noise_std=None if grid.noise_in_px else noise,
+        noise_px=noise if grid.noise_in_px else None,
+    )
+    label = point_label(method, noise, focal, pp, grid.noise_in_px)
+    path = out / "runs" / f"{label}.json"
+    results = run_suite(suite, config, path, workers=workers, scheduler=scheduler,
+                        resume=resume, on_result=on_result, batch=batch,
+                        executor=executor)
+    summary = summarize_point(results, grid.within)
+    log.info("%s: %d/%d converged", label, summary["converged"], summary["tasks"])
+    if on_point is not None:
+        on_point(label, summary)
+    return {"method": method, "noise": noise, "focal_error": focal,
+            "principal_point_error": pp, "results": str(path), "summary": summary}
 
 
 # --- the subcommand --------------------------------------------------------------------------
