@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -9,7 +11,8 @@ from ..math.servo import ControllerConfig, ServoModel, ServoState, initial_state
 
 __all__ = ["AdaptiveIBVSController"]
 
-# the observer's state per task, packed in one discrete-state vector: (name, size in N)
+# the observer's state per task, packed in one discrete-state vector: (name, a, b) for a
+# field of a * N + b numbers per task
 _OBSERVER = (("theta_hat", 0, 1), ("rho_hat", 1, 0), ("s_hat", 2, 0), ("zeta", 1, 0),
              ("zeta_var", 0, 1), ("rest_frames", 0, 1), ("x_prev", 2, 0), ("rls_info", 0, 1))
 
@@ -138,11 +141,9 @@ class AdaptiveIBVSController(LeafSystem):
             V_ff = None if V_ff is None else V_ff[idx]
         new = servo_step(model, self._config, state, x, x_d, x_dot, depth, V_ff)
         error = x_d - x
-        if not everyone:
-            full = self._state(context)
-            new = full.put(idx, new)
-            new = ServoState(**{**new.__dict__, "V_WC_C": np.where(run[:, None],
-                                                                   new.V_WC_C, 0.0)})
+        if not everyone:  # the running tasks' rows replaced; an ended task's twist is zero
+            new = self._state(context).put(idx, new)
+            new = replace(new, V_WC_C=np.where(run[:, None], new.V_WC_C, 0.0))
             err = context.get_discrete_state(self._error).value().reshape(M, -1).copy()
             err[idx] = error
             error = err
