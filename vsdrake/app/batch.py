@@ -4,7 +4,7 @@
 (:func:`vsdrake.app.batching.plan_jobs`, ``batch=M``: tasks that may share one simulation,
 at most M per batch; the arm, the rendered camera and ``--meshcat`` run one task at a time);
 each batch is one job, a call of a batch function (by default
-:func:`vsdrake.app.runner.run_tasks`) on a copy of the suite holding the batch's tasks, and
+:func:`vsdrake.app.task_batch.run_tasks`) on a copy of the suite holding the batch's tasks, and
 a batch of one is a call of the task function (by default
 :func:`vsdrake.app.runner.run_task`). The jobs are submitted to
 
@@ -58,16 +58,13 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing
 import os
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from concurrent.futures import (
     FIRST_COMPLETED,
     CancelledError,
     Executor,
-    Future,
-    ProcessPoolExecutor,
     wait,
 )
 from concurrent.futures.process import BrokenProcessPool
@@ -93,7 +90,11 @@ from vsdrake.app.stream import (
     run_settings,
     stream_path,
 )
-from vsdrake.app.workers import init_worker
+from vsdrake.app.workers import TASKS_PER_WORKER_PROCESS
+from vsdrake.app.workers import InlineExecutor as _InlineExecutor
+from vsdrake.app.workers import dask_executor as _dask_executor
+from vsdrake.app.workers import process_pool as _process_pool
+from vsdrake.app.workers import terminate_workers as _terminate_workers
 from vsdrake.jsonio import write_json
 from vsdrake.tasks import TaskSuite
 
@@ -113,63 +114,6 @@ StartCallback = Callable[[int, ResumePlan], None]
 
 class StreamHasResults(ValueError):
     """The stream holds results of an earlier run, and neither resume nor overwrite was asked."""
-
-
-class _InlineExecutor(Executor):
-    """Runs each call in ``submit`` itself (``workers=0``): one code path for every mode."""
-
-    def submit(self, fn, /, *args, **kwargs) -> Future:
-        f: Future = Future()
-        try:
-            f.set_result(fn(*args, **kwargs))
-        except Exception as err:  # noqa: BLE001 - delivered through the future
-            f.set_exception(err)
-        return f
-
-
-#: A worker process is replaced after about this many tasks (after one job if its batches are
-#: larger): Drake keeps every Python system that declares event callbacks alive (about 1.3 MB
-#: per closed loop), so this bounds the memory of long runs at the cost of one process start
-#: (~0.5 s) per this many tasks.
-TASKS_PER_WORKER_PROCESS = 100
-
-
-def _process_pool(workers: int, jobs_per_child: int = TASKS_PER_WORKER_PROCESS
-                  ) -> ProcessPoolExecutor:
-    """Spawned workers that die with this process (:func:`vsdrake.app.workers.init_worker`),
-    each replaced after ``jobs_per_child`` jobs."""
-    return ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        max_tasks_per_child=jobs_per_child,
-        initializer=init_worker,
-        initargs=(os.getpid(), logging.getLogger("vsdrake").getEffectiveLevel()),
-    )
-
-
-def _terminate_workers(executor: Executor) -> None:
-    """Stop the worker processes of a local pool now (on an interruption): their tasks'
-    results would be lost anyway, and the interpreter would otherwise wait for them."""
-    for proc in list((getattr(executor, "_processes", None) or {}).values()):
-        with contextlib.suppress(Exception):
-            proc.terminate()
-
-
-@contextlib.contextmanager
-def _dask_executor(address: str) -> Iterator[tuple[Executor, int]]:
-    try:
-        from distributed import Client
-    except ImportError as err:
-        raise ImportError(
-            "--scheduler needs dask.distributed: pip install 'vsdrake[dask]'"
-        ) from err
-    client = Client(address)
-    try:
-        slots = max(1, sum(client.nthreads().values()))
-        log.info("Dask scheduler %s: %d worker thread(s)", address, slots)
-        yield client.get_executor(pure=False), slots
-    finally:
-        client.close()
 
 
 class _Sink:

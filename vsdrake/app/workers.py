@@ -1,4 +1,6 @@
-"""Local worker processes of ``vsdrake run``: they die with their parent, and log like it.
+"""Local worker processes of ``vsdrake run``: they die with their parent, and log like it;
+and the executors the batch runner submits its jobs to (a local process pool, the calling
+process itself, a Dask cluster).
 
 :func:`init_worker` is the ``ProcessPoolExecutor`` initializer. A worker
 
@@ -16,6 +18,7 @@ import contextlib
 import ctypes
 import ctypes.util
 import logging
+import multiprocessing
 import os
 import signal
 import sys
@@ -23,8 +26,11 @@ import threading
 import time
 import warnings
 from collections.abc import Iterator
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
-__all__ = ["init_worker", "logged_warnings", "WATCHDOG_PERIOD_S", "LOG_FORMAT"]
+__all__ = ["init_worker", "logged_warnings", "WATCHDOG_PERIOD_S", "LOG_FORMAT",
+           "InlineExecutor", "process_pool", "terminate_workers", "dask_executor",
+           "TASKS_PER_WORKER_PROCESS"]
 
 log = logging.getLogger(__name__)
 
@@ -77,3 +83,60 @@ def logged_warnings(task_name: str) -> Iterator[None]:
                 if text not in seen:
                     seen.add(text)
                     log.warning("task %s: %s", task_name, text)
+
+
+class InlineExecutor(Executor):
+    """Runs each call in ``submit`` itself (``workers=0``): one code path for every mode."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        f: Future = Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except Exception as err:  # noqa: BLE001 - delivered through the future
+            f.set_exception(err)
+        return f
+
+
+#: A worker process is replaced after about this many tasks (after one job if its batches are
+#: larger): Drake keeps every Python system that declares event callbacks alive (about 1.3 MB
+#: per closed loop), so this bounds the memory of long runs at the cost of one process start
+#: (~0.5 s) per this many tasks.
+TASKS_PER_WORKER_PROCESS = 100
+
+
+def process_pool(workers: int, jobs_per_child: int = TASKS_PER_WORKER_PROCESS
+                  ) -> ProcessPoolExecutor:
+    """Spawned workers that die with this process (:func:`init_worker`),
+    each replaced after ``jobs_per_child`` jobs."""
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        max_tasks_per_child=jobs_per_child,
+        initializer=init_worker,
+        initargs=(os.getpid(), logging.getLogger("vsdrake").getEffectiveLevel()),
+    )
+
+
+def terminate_workers(executor: Executor) -> None:
+    """Stop the worker processes of a local pool now (on an interruption): their tasks'
+    results would be lost anyway, and the interpreter would otherwise wait for them."""
+    for proc in list((getattr(executor, "_processes", None) or {}).values()):
+        with contextlib.suppress(Exception):
+            proc.terminate()
+
+
+@contextlib.contextmanager
+def dask_executor(address: str) -> Iterator[tuple[Executor, int]]:
+    try:
+        from distributed import Client
+    except ImportError as err:
+        raise ImportError(
+            "--scheduler needs dask.distributed: pip install 'vsdrake[dask]'"
+        ) from err
+    client = Client(address)
+    try:
+        slots = max(1, sum(client.nthreads().values()))
+        log.info("Dask scheduler %s: %d worker thread(s)", address, slots)
+        yield client.get_executor(pure=False), slots
+    finally:
+        client.close()
