@@ -183,7 +183,11 @@ def simulate_batch(loop, options: RunOptions | None = None) -> list[SimulationRe
     wall = time.perf_counter() - wall0
     context = simulator.get_context()
     now = context.get_time()
-    ended = term.checked_state(term.GetMyContextFromRoot(context))
+    term_context = term.GetMyContextFromRoot(context)
+    try:  # the last frame's decisions (the stored record if the inputs cannot be evaluated)
+        ended = term.checked_state(term_context)
+    except (Exception, SystemExit):  # noqa: BLE001 - the failure is reported per task below
+        ended = term.record(term_context)
     logs, t = {}, None
     for name, logger in loop.loggers.items():
         lg = logger.FindLog(context)
