@@ -86,18 +86,13 @@ def _full_logs(loop, options, names):
     """Simulate ``loop`` as simulate_batch does and return the named task-major logs whole."""
     from pydrake.systems.analysis import Simulator
 
-    from vsdrake.sim.run_options import stop_rule, task_time_limit
+    from vsdrake.sim.run_options import loop_stop_rule
 
-    T = loop.config.period_s
-    t_end = np.array([np.ceil(task_time_limit(options, p.duration_s, False) / T - 1e-9) * T
-                      for p in loop.plans])
-    K = np.stack([sc.measurements.K for sc in loop.scenarios])
-    params = stop_rule(options, t_end, np.zeros(len(t_end)), T)
+    params = loop_stop_rule(loop, options)
     simulator = Simulator(loop.diagram)
     term = loop.systems["termination"]
     term.configure(term.GetMyMutableContextFromRoot(simulator.get_mutable_context()), params)
-    simulator.AdvanceTo(float(t_end.max()))
-    assert K.shape[0] == loop.num_tasks
+    simulator.AdvanceTo(float(params.t_end.max()))
     ctx = simulator.get_context()
     return [loop.loggers[n].FindLog(ctx).data().T for n in names]
 

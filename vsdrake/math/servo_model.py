@@ -80,10 +80,9 @@ class ServoModel:
         return self.p_initial.shape[0]
 
     def normalize(self, p: np.ndarray) -> np.ndarray:
-        """Image points (M, N, 2) to normalised coordinates (M, N, 2), each task with its K."""
-        fx, s, cx, fy, cy = self._k
-        y = (p[..., 1] - cy) / fy
-        return np.stack([(p[..., 0] - cx - s * y) / fx, y], axis=-1)
+        """Image points (M, N, 2) to normalised coordinates (M, N, 2), each task with its K
+        (:func:`~vsdrake.math.projection.normalize`)."""
+        return normalize(self.K, p)
 
     def interaction(self, x_n: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """Interaction matrices (M, 2N, 6) in each task's image coordinates, from normalised

@@ -12,7 +12,7 @@ per camera period on :func:`~vsdrake.math.se3.body_twist_pose_rate`). Only Drake
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -134,7 +134,7 @@ def run_numpy_loop(scenarios, model, config, plans, params, t_max: float) -> Num
         state = state.put(idx, sub)
         V = np.where(run[:, None], state.V_WC_C, 0.0)
         x = np.where(run[:, None], rk3_step(x, V, T), x)
-        state = type(state)(**{**state.__dict__, "V_WC_C": V})
+        state = replace(state, V_WC_C=V)
     wall = time.perf_counter() - wall0
     out = {key: [] for key in ("t", "features", "features_desired", "V", "X", "status", "steps")}
     for m in range(M):
@@ -153,17 +153,9 @@ def numpy_loop_for(loop, options=None) -> NumpyLoopResult:
     """Run the numpy baseline on the same scenarios, plans, controller and stop rule as a
     built :class:`~diagrams.servo_loops.ServoLoop` (``options``: its
     :class:`~vsdrake.sim.run_options.RunOptions`)."""
-    from vsdrake.sim.run_options import RunOptions, stop_rule, task_time_limit
+    from vsdrake.sim.run_options import RunOptions, loop_stop_rule
 
-    options = options or RunOptions()
-    cfg, scs = loop.config, loop.scenarios
-    noise = np.array([max(sc.noise_std, cfg.noise_std) for sc in scs])
-    K = np.stack([sc.measurements.K for sc in scs])
-    sigma = noise / np.minimum(K[:, 0, 0], K[:, 1, 1])
-    t_end = np.array([task_time_limit(options, None if loop.plans is None else p.duration_s,
-                                      noise[m] > 0.0)
-                      for m, p in enumerate(loop.plans or [None] * len(scs))])
-    t_end = np.ceil(t_end / cfg.period_s - 1e-9) * cfg.period_s
-    params = stop_rule(options, t_end, sigma, cfg.period_s)
+    params = loop_stop_rule(loop, options or RunOptions())
     model = loop.systems["controller"]._model  # the very same model object
-    return run_numpy_loop(scs, model, cfg, loop.plans, params, float(t_end.max()))
+    return run_numpy_loop(loop.scenarios, model, loop.config, loop.plans, params,
+                          float(params.t_end.max()))

@@ -20,7 +20,7 @@ from vsdrake.math.termination import (
     termination_check,
 )
 
-__all__ = ["RunOptions", "SettleRule", "stop_rule", "task_time_limit"]
+__all__ = ["RunOptions", "SettleRule", "stop_rule", "loop_stop_rule", "task_time_limit"]
 
 
 @dataclass(frozen=True)
@@ -128,6 +128,20 @@ def stop_rule(options: RunOptions, t_end, sigma, period_s: float) -> Termination
         window_s=options.settle_window_s,
         stop_on_leave=options.on_leave_image == "stop",
     )
+
+
+def loop_stop_rule(loop, options: RunOptions) -> TerminationParams:
+    """The stop rule of every task of a built loop (:class:`~diagrams.servo_loops.ServoLoop`):
+    each task's time limit rounded up to a camera frame, its noise the camera's or the
+    controller's assumed noise if larger (normalised by its believed K)."""
+    cfg, period = loop.config, loop.config.period_s
+    noise = np.array([max(sc.noise_std, cfg.noise_std) for sc in loop.scenarios])
+    K = np.stack([sc.measurements.K for sc in loop.scenarios])
+    durations = [None] * len(noise) if loop.plans is None else [p.duration_s for p in loop.plans]
+    t_end = np.array([task_time_limit(options, d, n > 0.0) for d, n in zip(durations, noise,
+                                                                             strict=True)])
+    frames_end = np.ceil(t_end / period - 1e-9) * period  # the first frame at or after
+    return stop_rule(options, frames_end, noise / np.minimum(K[:, 0, 0], K[:, 1, 1]), period)
 
 
 class SettleRule:

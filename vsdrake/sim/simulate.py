@@ -43,17 +43,12 @@ from vsdrake.math.se3 import invert_pose
 from vsdrake.math.termination import RUNNING, end_message, end_status
 from vsdrake.sim.metrics import reference_paths_O
 from vsdrake.sim.record import SIGNALS, SimulationRecord
-from vsdrake.sim.run_options import RunOptions, SettleRule, stop_rule, task_time_limit
+from vsdrake.sim.run_options import RunOptions, SettleRule, loop_stop_rule, task_time_limit
 
 __all__ = ["RunOptions", "SettleRule", "simulate", "simulate_batch", "simulate_with_replay",
            "task_time_limit"]
 
 log = logging.getLogger(__name__)
-
-
-def _frame_end(t_end: float, period: float) -> float:
-    """The first camera frame at or after ``t_end`` [s]."""
-    return float(np.ceil(t_end / period - 1e-9) * period)
 
 
 class _AllEnded:
@@ -147,14 +142,7 @@ def simulate_batch(loop, options: RunOptions | None = None) -> list[SimulationRe
     options = options or RunOptions()
     cfg, M = loop.config, loop.num_tasks
     period = cfg.period_s
-    noise = np.array([max(sc.noise_std, getattr(cfg, "noise_std", 0.0)) for sc in loop.scenarios])
-    K = np.stack([sc.measurements.K for sc in loop.scenarios])
-    sigma = noise / np.minimum(K[:, 0, 0], K[:, 1, 1])  # normalised units
-    t_end = np.array([
-        task_time_limit(options, None if loop.plans is None else loop.plans[m].duration_s,
-                        noise[m] > 0.0) for m in range(M)])
-    frames_end = np.array([_frame_end(t, period) for t in t_end])
-    params = stop_rule(options, frames_end, sigma, period)
+    params = loop_stop_rule(loop, options)
     simulator = Simulator(loop.diagram)
     ResetIntegratorFromFlags(simulator, options.integrator, period)
     integrator = simulator.get_mutable_integrator()
@@ -170,7 +158,7 @@ def simulate_batch(loop, options: RunOptions | None = None) -> list[SimulationRe
     try:
         with np.errstate(over="raise"):
             simulator.Initialize()
-            simulator.AdvanceTo(float(frames_end.max()))
+            simulator.AdvanceTo(float(params.t_end.max()))
     except FloatingPointError as err:
         t = simulator.get_context().get_time()
         failure = (f"non-finite value: floating-point overflow at t={t:.3f} s ({err}); a "

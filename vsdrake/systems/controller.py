@@ -131,7 +131,8 @@ class AdaptiveIBVSController(LeafSystem):
         depth = self._true_depth.Eval(context).reshape(M, -1) if oracle else None
         V_ff = (self._V_ff.Eval(context).reshape(M, 6) if self._V_ff.HasValue(context)
                 else None)
-        state, model = self._state(context), self._model
+        full, model = self._state(context), self._model
+        state = full
         everyone = bool(np.all(run))
         if not everyone:  # ended tasks are frozen: only the running ones are computed
             idx = np.flatnonzero(run)
@@ -142,7 +143,7 @@ class AdaptiveIBVSController(LeafSystem):
         new = servo_step(model, self._config, state, x, x_d, x_dot, depth, V_ff)
         error = x_d - x
         if not everyone:  # the running tasks' rows replaced; an ended task's twist is zero
-            new = self._state(context).put(idx, new)
+            new = full.put(idx, new)
             new = replace(new, V_WC_C=np.where(run[:, None], new.V_WC_C, 0.0))
             err = context.get_discrete_state(self._error).value().reshape(M, -1).copy()
             err[idx] = error
