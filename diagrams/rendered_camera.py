@@ -240,7 +240,8 @@ def pinhole_camera_factory(scenario: Scenario, period_s: float):
     """The exact pinhole camera (:class:`CameraProjection`, with the scenario's noise)."""
     return CameraProjection(scenario.K_true, scenario.points_O, scenario.X_WO,
                             scenario.image_bounds, noise_std=scenario.noise_std,
-                            seed=scenario.seed, period_s=period_s)
+                            seed=scenario.seed, period_s=period_s,
+                            distortion=scenario.distortion)
 
 
 def _rendered(spec, with_scene, scenario, period_s):

@@ -46,6 +46,7 @@ from vsdrake.systems.controller import AdaptiveIBVSController
 from vsdrake.systems.frame_delay import FrameDelay
 from vsdrake.systems.planner import ImageTrajectoryPlanner
 from vsdrake.systems.termination import TaskTermination
+from vsdrake.systems.undistortion import FeatureUndistortion
 from vsdrake.tasks.scenario import Scenario
 from vsdrake.vision.decomposition import HomographyDecomposition
 
@@ -205,7 +206,27 @@ def _pinhole_cameras(scenarios, period_s):
         noise_std=np.array([sc.noise_std for sc in scenarios]),
         seed=np.array([sc.seed for sc in scenarios]),
         period_s=period_s,
+        distortion=_lenses(scenarios, lambda sc: sc.distortion),
     )
+
+
+def _lenses(scenarios, lens_of) -> np.ndarray | None:
+    """(M, 5) the tasks' lenses (``lens_of(scenario)``, zeros for none), or None if none has
+    one."""
+    lenses = [lens_of(sc) for sc in scenarios]
+    if all(d is None for d in lenses):
+        return None
+    return np.stack([np.zeros(5) if d is None else np.asarray(d, float) for d in lenses])
+
+
+def _add_undistortion(builder, scenarios, num_points: int):
+    """The estimation side of the tasks' lenses (None for pinhole cameras): the camera's
+    points undistorted with each task's believed calibration."""
+    lenses = _lenses(scenarios, lambda sc: sc.measurements.distortion)
+    if lenses is None:
+        return None
+    K = np.stack([sc.measurements.K for sc in scenarios])
+    return builder.AddNamedSystem("undistortion", FeatureUndistortion(K, lenses, num_points))
 
 
 def _add_systems(builder, scenarios, config, model, plant_factory, camera_factory,
@@ -230,6 +251,11 @@ def _add_systems(builder, scenarios, config, model, plant_factory, camera_factor
         1.0 / np.minimum(K[:, 0, 0], K[:, 1, 1]), model.num_points, config.period_s))
     systems = {"controller": controller, "camera": camera, "plant": plant,
                "termination": termination}
+    undistortion = _add_undistortion(builder, scenarios, model.num_points)
+    if undistortion is not None:
+        builder.Connect(camera.GetOutputPort("features"), undistortion.GetInputPort("features"))
+        systems["undistortion"] = undistortion
+    systems["measurement"] = camera if undistortion is None else undistortion
     delay = _add_delay(builder, camera_delay_frames, len(scenarios), model.num_points,
                        config.period_s)
     return systems if delay is None else {**systems, "camera_delay": delay}
@@ -247,11 +273,12 @@ def _controller_features(builder, systems):
     """The features port the controller reads: the camera's, or delayed (its age then goes
     to the controller, which predicts the images to the present if it compensates)."""
     camera, controller = systems["camera"], systems["controller"]
+    features = systems["measurement"].GetOutputPort("features")  # undistorted, with a lens
     delay = systems.get("camera_delay")
     if delay is None:
-        return camera.GetOutputPort("features")
-    for port in ("features", "visible"):
-        builder.Connect(camera.GetOutputPort(port), delay.GetInputPort(port))
+        return features
+    builder.Connect(features, delay.GetInputPort("features"))
+    builder.Connect(camera.GetOutputPort("visible"), delay.GetInputPort("visible"))
     builder.Connect(delay.GetOutputPort("image_age"), controller.GetInputPort("image_age"))
     return delay.GetOutputPort("features")
 

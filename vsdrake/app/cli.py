@@ -102,6 +102,9 @@ def add_controller_arguments(p: argparse.ArgumentParser, calibration: bool = Tru
     add_image_model_arguments(g)
     g.add_argument("--focal-error", type=float, default=0.0,
                    help="relative error of the focal length the controller believes")
+    g.add_argument("--distortion-error", type=float, default=0.0,
+                   help="relative error of the lens's k1 and k2 the estimation side believes "
+                        "when it undistorts the images (a camera with distortion)")
     g.add_argument("--principal-point-error", type=float, nargs="+", default=None,
                    metavar=("DU", "DV"),
                    help="offset of the principal point the planner and controller believe, in "
@@ -176,6 +179,7 @@ def config_from_args(args, method: str = "planned") -> RunConfig:
         desired_image=args.desired_image,
         still_frames=args.still_frames,
         focal_error=args.focal_error,
+        distortion_error=getattr(args, "distortion_error", 0.0),
         duration_s=args.duration,
         policy=args.policy,
         safety_margin=args.safety_margin,

@@ -149,6 +149,57 @@ def _with_focal_px(camera, focal_px: float, name: str):
         raise OptionError(f"--focal-px {focal_px}: {err}") from None
 
 
+def _distortion_option(values: list[float]) -> np.ndarray:
+    """``--distortion K1 K2 P1 P2 [K3]`` as 5 coefficients (OptionError otherwise)."""
+    from vsdrake.geometry.distortion import as_coefficients
+
+    try:
+        return as_coefficients(values, "--distortion")
+    except ValueError as err:
+        raise OptionError(f"{err} (e.g. --distortion -0.28 0.09 0.001 -0.0005)") from None
+
+
+def _random_camera(args):
+    """The camera of ``vsdrake tasks random``: ``--camera-info``, else ``--camera`` with
+    ``--focal-px``; then ``--pixel-size``, ``--camera-noise-px`` and ``--distortion``."""
+    from dataclasses import replace
+
+    from vsdrake.tasks.suites import DEFAULT_CAMERA, PAPER_CAMERA
+
+    if args.camera_info is not None:
+        if args.camera != "default" or args.focal_px is not None or args.pixel_size is not None:
+            raise OptionError("--camera-info: the calibration file gives the camera; drop "
+                              "--camera, --focal-px and --pixel-size")
+        camera = _camera_info_option(args.camera_info).camera_model()
+    else:
+        camera = PAPER_CAMERA if args.camera == "paper" else DEFAULT_CAMERA
+        if args.focal_px is not None:
+            camera = _with_focal_px(camera, args.focal_px, args.camera)
+    fields = {}
+    if args.pixel_size is not None or args.camera_noise_px:
+        fields.update(pixel_size=args.pixel_size if args.pixel_size is not None
+                      else camera.pixel_size, noise_px=args.camera_noise_px)
+    if args.distortion is not None:
+        fields["distortion"] = _distortion_option(args.distortion)
+    try:  # validated by CameraModel
+        return replace(camera, **fields) if fields else camera
+    except ValueError as err:
+        given = " ".join(f"--{k.replace('_', '-')} {getattr(args, k)}" for k in
+                         ("pixel_size", "camera_noise_px", "distortion")
+                         if getattr(args, k) not in (None, 0.0))
+        raise OptionError(f"{given} (camera {args.camera}): {err}") from None
+
+
+def _camera_info_option(path: str):
+    """``--camera-info FILE`` read (OptionError naming the file and key otherwise)."""
+    from vsdrake.tasks.calibration import CalibrationFileError, load_camera_info
+
+    try:
+        return load_camera_info(path)
+    except CalibrationFileError as err:
+        raise OptionError(f"--camera-info: {err}") from None
+
+
 def cmd_tasks(args) -> int:
     from vsdrake.tasks import save_tasks
     from vsdrake.tasks.builtin import builtin_suite
@@ -158,19 +209,7 @@ def cmd_tasks(args) -> int:
     if args.kind == "random":
         from dataclasses import replace as _replace
 
-        from vsdrake.tasks.suites import DEFAULT_CAMERA, PAPER_CAMERA
-
-        camera = PAPER_CAMERA if args.camera == "paper" else DEFAULT_CAMERA
-        if args.focal_px is not None:
-            camera = _with_focal_px(camera, args.focal_px, args.camera)
-        if args.pixel_size is not None or args.camera_noise_px:
-            try:  # validated by CameraModel
-                camera = _replace(camera, pixel_size=args.pixel_size,
-                                  noise_px=args.camera_noise_px)
-            except ValueError as err:
-                raise OptionError(f"--pixel-size {args.pixel_size}, --camera-noise-px "
-                                  f"{args.camera_noise_px} (camera {args.camera}): {err}"
-                                  ) from None
+        camera = _random_camera(args)
         tag = None if args.tag is None else _tag_option(args.tag)
         suite = random_suite(args.n, args.seed, camera=camera,
                              distance_m=(args.distance_min, args.distance_max),
@@ -236,6 +275,13 @@ def add_tasks_parser(sub) -> None:
     rnd.add_argument("--camera-noise-px", type=float, default=0.0,
                      help="camera.noise_px: the camera's image noise std [px] (needs "
                           "--pixel-size)")
+    rnd.add_argument("--distortion", type=float, nargs="+", default=None, metavar="K",
+                     help="camera.distortion K1 K2 P1 P2 [K3]: the lens, OpenCV's plumb_bob "
+                          "coefficients (e.g. -0.28 0.09 0.001 -0.0005); the views must be "
+                          "inside the distorted image")
+    rnd.add_argument("--camera-info", default=None, metavar="FILE",
+                     help="the camera from a calibration file (ROS camera_info YAML, OpenCV "
+                          "YAML/JSON): K, image size, pixel_size 1 and the lens")
     rnd.set_defaults(func=cmd_tasks)
     from vsdrake.app.cli_arm import add_arm_random_parser
 

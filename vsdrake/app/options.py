@@ -127,6 +127,7 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--noise": NON_NEGATIVE,  # K's units: checked against each camera's image (cli_noise)
     "--seed": _count(0, 2**64 - 1),  # a 64-bit seed
     "--focal-error": Bound(lo=-0.5, hi=0.5, open_lo=True, open_hi=True),
+    "--distortion-error": Bound(lo=-1.0, hi=1.0, open_lo=True, open_hi=True),
     "--safety-margin": Bound(lo=0.0, hi=1.0, open_hi=True),
     "--noise-px": Bound(lo=0.0, hi=MAX_NOISE_PX),
     "--still-frames": _count(1, 10_000),  # 400 s of frames at 25 Hz

@@ -56,6 +56,7 @@ PHOTO_OPTIONS = ("--camera-info", "--tag", "--auxiliary-offset")
 _SYNTHETIC = "it applies to the images synthesised from a task file"
 NOT_FOR_PHOTOS = {
     "--focal-error": (0.0, _SYNTHETIC),
+    "--distortion-error": (0.0, _SYNTHETIC),
     "--principal-point-error": (None, _SYNTHETIC),
     "--desired-image": ("exact", _SYNTHETIC),
     "--still-frames": (RunConfig().still_frames, _SYNTHETIC),

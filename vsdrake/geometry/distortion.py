@@ -38,6 +38,9 @@ __all__ = [
     "undistort_pixels",
     "pixels_to_normalized",
     "normalized_to_pixels",
+    "undistorted_image_bounds",
+    "distort_stacked_pixels",
+    "undistort_pixels_lenient",
 ]
 
 #: Convergence tolerance of :func:`undistort` on the distorted residual (normalised units; at
@@ -445,3 +448,110 @@ def distort_pixels(uv: ArrayLike, K: ArrayLike, coeffs: ArrayLike | None) -> np.
         Distorted pixel coordinates.
     """
     return normalized_to_pixels(pixels_to_normalized(uv, K, None), K, coeffs)
+
+
+def undistorted_image_bounds(
+    image_bounds: ArrayLike, K: ArrayLike, coeffs: ArrayLike | None, samples: int = 64
+) -> np.ndarray:
+    """The largest axis-aligned rectangle of undistorted image points the sensor sees.
+
+    A lens bends the sensor's rectangle: in undistorted (pinhole) coordinates its border is a
+    curve, bulging out at the corners for barrel distortion (``k1 < 0``) and pulled in for
+    pincushion. The rectangle returned lies inside that curve, so a planned point inside it
+    is on the sensor. Without distortion it is ``image_bounds`` itself.
+
+    Parameters
+    ----------
+    image_bounds : array_like, shape (2, 2)
+        The sensor's ``[[u_min, u_max], [v_min, v_max]]`` in K's image units.
+    K : array_like, shape (3, 3)
+        Intrinsics.
+    coeffs : array_like, shape (4,) or (5,), or None
+        ``[k1, k2, p1, p2(, k3)]``.
+    samples : int
+        Points per side of the border.
+
+    Returns
+    -------
+    numpy.ndarray, shape (2, 2)
+        ``[[u_min, u_max], [v_min, v_max]]`` in undistorted image coordinates of ``K``.
+
+    Raises
+    ------
+    DistortionError
+        If the border cannot be undistorted (the model folds inside the image).
+    """
+    b = np.asarray(image_bounds, dtype=float)
+    if is_zero(coeffs):
+        return b.copy()
+    t = np.linspace(0.0, 1.0, samples)
+    (u0, u1), (v0, v1) = b
+    u, v = u0 + t * (u1 - u0), v0 + t * (v1 - v0)
+    sides = [np.column_stack([np.full(samples, u0), v]), np.column_stack([np.full(samples, u1), v]),
+             np.column_stack([u, np.full(samples, v0)]), np.column_stack([u, np.full(samples, v1)])]
+    left, right, top, bottom = (undistort_pixels(s, K, coeffs) for s in sides)
+    return np.array([[left[:, 0].max(), right[:, 0].min()], [top[:, 1].max(), bottom[:, 1].min()]])
+
+
+def distort_stacked_pixels(uv: ArrayLike, K: ArrayLike, coeffs: ArrayLike) -> np.ndarray:
+    """:func:`distort_pixels` for M cameras at once, each its own K and lens.
+
+    Parameters
+    ----------
+    uv : array_like, shape (M, N, 2)
+        Undistorted pixel coordinates, per camera.
+    K : array_like, shape (M, 3, 3)
+        Intrinsics per camera (upper triangular, ``K[2, 2] = 1``).
+    coeffs : array_like, shape (M, 5)
+        ``[k1, k2, p1, p2, k3]`` per camera.
+
+    Returns
+    -------
+    numpy.ndarray, shape (M, N, 2)
+        Distorted pixel coordinates.
+    """
+    uv, K, c = (np.asarray(a, dtype=float) for a in (uv, K, coeffs))
+    fx, fy, s = K[:, 0, 0, None], K[:, 1, 1, None], K[:, 0, 1, None]
+    cx, cy = K[:, 0, 2, None], K[:, 1, 2, None]
+    y = (uv[..., 1] - cy) / fy
+    x = (uv[..., 0] - cx - s * y) / fx
+    k1, k2, p1, p2, k3 = (c[:, i, None] for i in range(5))
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([fx * xd + s * yd + cx, fy * yd + cy], axis=-1)
+
+
+def undistort_pixels_lenient(uv: ArrayLike, K: ArrayLike, coeffs: ArrayLike | None) -> np.ndarray:
+    """:func:`undistort_pixels` that never raises: a point the model cannot invert (beyond
+    the lens's fold, far outside any image) keeps its distorted coordinates.
+
+    For live measurements, where one wild point must not stop the loop: such a point is not
+    on the sensor, so the camera reports it not visible anyway.
+
+    Parameters
+    ----------
+    uv : array_like, shape (N, 2)
+        Distorted pixel coordinates.
+    K : array_like, shape (3, 3)
+        Intrinsics.
+    coeffs : array_like, shape (4,) or (5,), or None
+        ``[k1, k2, p1, p2(, k3)]``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 2)
+        Undistorted pixel coordinates (distorted ones where the model cannot be inverted).
+    """
+    uv = np.asarray(uv, dtype=float)
+    try:
+        return undistort_pixels(uv, K, coeffs)
+    except DistortionError:
+        out = uv.copy()
+        for i, p in enumerate(uv):
+            try:
+                out[i] = undistort_pixels(p[None], K, coeffs)[0]
+            except DistortionError:
+                pass
+        return out

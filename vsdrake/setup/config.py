@@ -50,6 +50,9 @@ class RunConfig:
     principal_point_error : tuple of float
         ``(du, dv)`` offset of the believed principal point, in K's image units (calibration
         error).
+    distortion_error : float
+        Relative error of the believed lens's radial coefficients ``k1`` and ``k2``
+        (calibration error of a camera with ``distortion``), in (-1, 1).
     desired_image : str
         ``"exact"`` (the true camera's noise-free image at the goal) or ``"measured"`` (a noisy
         still image).
@@ -93,6 +96,7 @@ class RunConfig:
     camera: str = "pinhole"
     camera_delay_frames: int = 0
     arm: ArmSpec | None = None
+    distortion_error: float = 0.0
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -116,6 +120,8 @@ class RunConfig:
             raise ValueError(f"still_frames must be an integer >= 1, got {self.still_frames!r}")
         if not -0.5 < self.focal_error < 0.5:
             raise ValueError(f"focal_error must be in (-0.5, 0.5), got {self.focal_error}")
+        if not -1.0 < self.distortion_error < 1.0:
+            raise ValueError(f"distortion_error must be in (-1, 1), got {self.distortion_error}")
         if self.camera not in CAMERAS:
             raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
         if not (isinstance(self.camera_delay_frames, int) and self.camera_delay_frames >= 0):

@@ -44,7 +44,12 @@ from vsdrake.planning.plan import ImagePlan
 from vsdrake.setup.config import RunConfig
 from vsdrake.setup.planning import decompose_scenario, plan_scenario, planned_path_O
 from vsdrake.setup.rendered import render_measurements
-from vsdrake.setup.settings import believed_K, controller_for, task_seed
+from vsdrake.setup.settings import (
+    believed_distortion,
+    believed_K,
+    controller_for,
+    task_seed,
+)
 from vsdrake.tasks import Task, TaskSuite
 from vsdrake.tasks.scenario import Scenario, scenario_from_task
 from vsdrake.vision.decomposition import HomographyDecomposition
@@ -160,6 +165,7 @@ def measured_scenario(suite: TaskSuite, task: Task, config: RunConfig,
         suite, task, K_believed=believed_K(suite, task, config),
         noise_std=controller.noise_std, seed=task_seed(config, task),
         desired_image=config.desired_image, still_frames=config.still_frames,
+        distortion_believed=believed_distortion(suite, task, config),
     )
 
 

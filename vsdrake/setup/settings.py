@@ -49,6 +49,32 @@ def believed_K(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray | 
     return K
 
 
+def believed_distortion(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray | None:
+    """The lens the estimation side believes for ``task``: the camera's, with its radial
+    coefficients ``k1`` and ``k2`` off by the relative ``config.distortion_error``.
+
+    Parameters
+    ----------
+    suite : TaskSuite
+        The task file (its camera).
+    task : Task
+        The task.
+    config : RunConfig
+        Its ``distortion_error``.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        (5,) ``[k1, k2, p1, p2, k3]``; None for a camera without a lens (nothing to believe).
+    """
+    lens = suite.camera_for(task).distortion
+    if lens is None:
+        return None
+    believed = np.array(lens, dtype=float)
+    believed[:2] *= 1.0 + config.distortion_error
+    return believed
+
+
 def task_seed(config: RunConfig, task: Task) -> int:
     """The image-noise seed of ``task``: ``config.seed`` and the task's name hashed together,
     so every task has its own noise stream, whatever the tasks run with it (batch, resume).

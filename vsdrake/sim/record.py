@@ -204,7 +204,8 @@ class SimulationRecord:
     t : numpy.ndarray
         (S,) frame times [s].
     features : numpy.ndarray
-        (S, 2N) measured image features (K's image coordinates).
+        (S, 2N) measured image features, as the controller reads them (K's image
+        coordinates; with a lens, undistorted with the believed calibration).
     depth : numpy.ndarray
         (S, N) true depths of the points in the camera frame [m] (metrics only).
     visible : numpy.ndarray
@@ -232,7 +233,7 @@ class SimulationRecord:
     """
 
     t: np.ndarray
-    features: np.ndarray = _signal("camera", "features")
+    features: np.ndarray = _signal("measurement", "features")
     depth: np.ndarray = _signal("camera", "depth")
     visible: np.ndarray = _signal("camera", "visible")
     features_desired: np.ndarray = _signal("reference", "features_desired")

@@ -7,6 +7,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from vsdrake.geometry.distortion import (
+    as_coefficients,
+    check_invertible,
+    distort_stacked_pixels,
+)
 from vsdrake.geometry.projection import (
     camera_image,
     camera_pose_points,
@@ -81,13 +86,19 @@ class CameraProjection(LeafSystem):
     noise_std : scalar or (M,) std of the image noise (image units), >= 0.
     seed : int or (M,) ints >= 0, the noise seeds.
     period_s : camera frame period [s] (indexes the noise samples), shared.
+    distortion : None, (5,) or (M, 5) the lens (plumb_bob ``[k1, k2, p1, p2, k3]``,
+        :mod:`vsdrake.geometry.distortion`): ``features`` and ``visible`` are then those of
+        the distorted (raw) image, and a point beyond the widest ray the image holds is not
+        visible (a polynomial lens model folds back there). None: a pinhole camera.
     """
 
-    def __init__(self, K, points_O, X_WO, image_bounds, *, noise_std=0.0, seed=0, period_s=0.04):
+    def __init__(self, K, points_O, X_WO, image_bounds, *, noise_std=0.0, seed=0, period_s=0.04,
+                 distortion=None):
         super().__init__()
         M, K, P, X, bounds, std, seeds = _per_task_arguments(K, points_O, X_WO, image_bounds,
                                                              noise_std, seed)
         self._M = M
+        self._lens = _lens_arguments(distortion, K, bounds)
         if not period_s > 0.0:
             raise ValueError(f"period_s must be > 0, got {period_s}")
         self._period = float(period_s)
@@ -140,7 +151,13 @@ class CameraProjection(LeafSystem):
         else:
             x_WC = self._pose_vector.Eval(context)
             p_C = camera_pose_points(x_WC if self._M == 1 else x_WC.reshape(-1, 7), self._P_W)
-        value.set_value((p_C, camera_image(self._K, p_C)))
+        image = camera_image(self._K, p_C)
+        if self._lens is not None:
+            coeffs, _ = self._lens
+            K = self._K if self._M > 1 else self._K[None]
+            image = distort_stacked_pixels(image.reshape(len(K), -1, 2), K, coeffs)
+            image = image.reshape(p_C.shape[:-1] + (2,))
+        value.set_value((p_C, image))
 
     def _calc_features(self, context, output):
         p = self._p_C.Eval(context)[1]
@@ -156,8 +173,37 @@ class CameraProjection(LeafSystem):
 
     def _calc_visible(self, context, output):
         p_C, image = self._p_C.Eval(context)
-        visible = visibility(self._K, p_C, self._bounds, image) * 1.0
+        visible = visibility(self._K, p_C, self._bounds, image)
+        if self._lens is not None:  # inside the widest ray of the image (before the fold)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.hypot(p_C[..., 0], p_C[..., 1]) / p_C[..., 2]
+            r_max = self._lens[1] if self._M > 1 else self._lens[1][0]
+            visible = visible & (r <= r_max)
+        visible = visible * 1.0
         output.SetFromVector(visible if self._M == 1 else visible.reshape(-1))
+
+
+def _lens_arguments(distortion, K, bounds):
+    """``(coefficients (M, 5), widest ray (M, 1))`` of the cameras' lenses, or None when no
+    camera has one. The widest ray is the image's largest undistorted normalised radius
+    (:func:`~vsdrake.geometry.distortion.check_invertible`; raises if a lens folds the image),
+    with a 1% allowance."""
+    if distortion is None:
+        return None
+    M = len(K)
+    coeffs = np.asarray(distortion, dtype=float)
+    if coeffs.ndim == 1:
+        coeffs = np.array([as_coefficients(coeffs)] * M)
+    elif coeffs.shape[0] != M:
+        raise ValueError(f"CameraProjection: distortion is stacked for {coeffs.shape[0]} tasks, "
+                         f"the other arguments for {M}")
+    else:
+        coeffs = np.array([as_coefficients(c, f"distortion[{m}]") for m, c in enumerate(coeffs)])
+    if not coeffs.any():
+        return None
+    r_max = np.array([[1.01 * check_invertible(c, k, b) if c.any() else np.inf]
+                      for c, k, b in zip(coeffs, K, bounds, strict=True)])
+    return coeffs, r_max
 
 
 def _per_task_arguments(K, points_O, X_WO, image_bounds, noise_std, seed):

@@ -118,9 +118,21 @@ class CameraCalibration:
         w, h = self.image_size
         return np.array([[-0.5, w - 0.5], [-0.5, h - 0.5]])
 
-    def camera_model(self) -> CameraModel:
-        """The task model's pinhole camera of this calibration (K, bounds, pixel_size 1)."""
-        return CameraModel(K=self.K, image_bounds=self.image_bounds, pixel_size=1.0)
+    def camera_model(self, noise_px: float = 0.0) -> CameraModel:
+        """The task model's camera of this calibration (K, bounds, pixel_size 1, its lens).
+
+        Parameters
+        ----------
+        noise_px : float
+            The camera's image noise std [px].
+
+        Returns
+        -------
+        CameraModel
+            The camera, with ``distortion`` None for a lens without distortion.
+        """
+        return CameraModel(K=self.K, image_bounds=self.image_bounds, pixel_size=1.0,
+                           noise_px=noise_px, distortion=self.distortion)
 
     def to_dict(self) -> dict:
         """JSON-ready ``{K, image_bounds, pixel_size, distortion, image_size}``."""

@@ -20,6 +20,7 @@ import yaml
 
 from vsdrake.jsonio import check_structure, loads, read_text, write_text_atomic
 from vsdrake.tasks.arm_spec import ArmSpec
+from vsdrake.tasks.calibration import CalibrationFileError, load_camera_info
 from vsdrake.tasks.model import (
     SUITE_KEYS,
     TARGET_KEYS,
@@ -48,7 +49,28 @@ TASK_FILE_MAX_BYTES = 256 << 20
 YAML_MAX_EXPANSION = 1_000_000
 
 
-def _task_from_dict(d: Any, index: int) -> Task:
+def _camera_from_dict(d: Any, base_dir: Path | None) -> CameraModel:
+    """A ``camera`` object: its keys, or ``{camera_info: FILE, noise_px}`` with a calibration
+    file (ROS camera_info, OpenCV YAML/JSON; :mod:`vsdrake.tasks.calibration`) read from a
+    path relative to the task file."""
+    if not (isinstance(d, dict) and "camera_info" in d):
+        return CameraModel.from_dict(d)
+    check_keys(d, ("camera_info", "noise_px"))
+    path = d["camera_info"]
+    if not isinstance(path, str) or not path:
+        raise TaskFileError(f"camera_info: expected a file name, got {path!r}")
+    if base_dir is None and not Path(path).is_absolute():
+        raise TaskFileError(f"camera_info: {path!r} is relative, but the task data comes from "
+                            "no file (give an absolute path)")
+    file = Path(path) if Path(path).is_absolute() else base_dir / path
+    try:
+        calibration = load_camera_info(file)
+    except CalibrationFileError as e:
+        raise TaskFileError(f"camera_info: {e}") from None
+    return calibration.camera_model(noise_px=d.get("noise_px", 0.0))
+
+
+def _task_from_dict(d: Any, index: int, base_dir: Path | None = None) -> Task:
     if not isinstance(d, dict):
         raise TaskFileError(f"task {index}: expected an object, got {type(d).__name__}")
     if "name" not in d:
@@ -64,7 +86,7 @@ def _task_from_dict(d: Any, index: int) -> Task:
     camera = None
     if d.get("camera") is not None:
         with _context(f"{label}: camera"):
-            camera = CameraModel.from_dict(d["camera"])
+            camera = _camera_from_dict(d["camera"], base_dir)
     return Task(
         name=name,
         X_OC_initial=d["X_OC_initial"],
@@ -93,7 +115,7 @@ def _suite_from_dict(d: Any, base_dir: Path | None = None) -> TaskSuite:
         if key not in d:
             raise TaskFileError(f"{key}: missing")
     with _context("camera"):
-        camera = CameraModel.from_dict(d["camera"])
+        camera = _camera_from_dict(d["camera"], base_dir)
     target = d["target"]
     if not isinstance(target, dict):
         raise TaskFileError("target: points_O: missing")
@@ -109,7 +131,7 @@ def _suite_from_dict(d: Any, base_dir: Path | None = None) -> TaskSuite:
             tag = AprilTagTarget.from_dict(target["apriltag"])
     if not isinstance(d["tasks"], list):
         raise TaskFileError(f"tasks: expected a list, got {type(d['tasks']).__name__}")
-    tasks = [_task_from_dict(t, i) for i, t in enumerate(d["tasks"])]
+    tasks = [_task_from_dict(t, i, base_dir) for i, t in enumerate(d["tasks"])]
     arm = None
     if d.get("arm") is not None:
         with _context("arm"):

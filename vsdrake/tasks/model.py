@@ -4,7 +4,10 @@ The format (the README's "Task files" section; the method in ``docs/method.md``)
 (``.json``) and YAML (``.yaml``/``.yml``) hold the same structure::
 
     camera:  {K: 3x3, image_bounds: [[u_min, u_max], [v_min, v_max]],
-              pixel_size, noise_px}       # the last two optional, see CameraModel
+              pixel_size, noise_px,       # optional, see CameraModel
+              distortion: [k1, k2, p1, p2, k3]}  # optional: the lens (plumb_bob)
+        or   {camera_info: FILE, noise_px}  # a ROS camera_info or OpenCV calibration file
+                                          # (a path relative to the task file)
     target:  {points_O: N x 3}            # 4 <= N <= MAX_TARGET_POINTS, coplanar,
                                           # no 3 collinear [m]
         or   {apriltag: {family, id, size_m}}  # points_O: the black square's corners TL,
@@ -45,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from vsdrake.filenames import check_task_name
+from vsdrake.geometry import distortion as lens
 from vsdrake.geometry import projection, se3
 from vsdrake.tasks.arm_spec import ArmSpec
 from vsdrake.tasks.poses import pose_from_spec
@@ -109,12 +113,20 @@ class CameraModel(_Equal):
     to give noise in pixels and to render the camera (the resolution is the image size over
     the pixel size). ``noise_px`` (default 0) is the standard deviation of the image noise of
     this camera in pixels (needs ``pixel_size``).
+
+    ``distortion`` (optional) is the lens, OpenCV's ``plumb_bob`` model ``[k1, k2, p1, p2,
+    k3]`` (:mod:`vsdrake.geometry.distortion`) applied to the normalised points ``K^-1 p``:
+    the camera measures distorted points, and the estimation side undistorts them with the
+    believed calibration, so the planner and the controller work in undistorted (pinhole)
+    image coordinates of K. ``image_bounds`` are the sensor's, in distorted (raw) coordinates.
+    None, or all zeros: a pinhole camera.
     """
 
     K: np.ndarray
     image_bounds: np.ndarray
     pixel_size: float | None = None
     noise_px: float = 0.0
+    distortion: np.ndarray | None = None
 
     def __post_init__(self):
         K = projection.validate_intrinsics(_floats(self.K, "K"), "K")
@@ -140,6 +152,7 @@ class CameraModel(_Equal):
             )
         object.__setattr__(self, "K", _frozen(K))
         object.__setattr__(self, "image_bounds", _frozen(b))
+        object.__setattr__(self, "distortion", _lens(self.distortion, K, b))
         object.__setattr__(self, "pixel_size", pixel_size)
         object.__setattr__(self, "noise_px", noise_px)
 
@@ -159,6 +172,8 @@ class CameraModel(_Equal):
             d["pixel_size"] = self.pixel_size
         if self.noise_px:
             d["noise_px"] = self.noise_px
+        if self.distortion is not None:
+            d["distortion"] = self.distortion.tolist()
         return d
 
     @classmethod
@@ -171,7 +186,25 @@ class CameraModel(_Equal):
 
 
 #: The keys of a ``camera`` object (the file's or a task's).
-CAMERA_KEYS = ("K", "image_bounds", "pixel_size", "noise_px")
+CAMERA_KEYS = ("K", "image_bounds", "pixel_size", "noise_px", "distortion")
+
+
+def _lens(value: Any, K: np.ndarray, bounds: np.ndarray) -> np.ndarray | None:
+    """The camera's distortion coefficients, frozen (5,), or None for a pinhole lens; a lens
+    that folds the image over itself inside the bounds is refused."""
+    if value is None:
+        return None
+    try:
+        coeffs = lens.as_coefficients(value)
+    except ValueError as e:
+        raise TaskFileError(str(e)) from None
+    if lens.is_zero(coeffs):
+        return None
+    try:
+        lens.check_invertible(coeffs, K, bounds)
+    except lens.DistortionError as e:
+        raise TaskFileError(f"distortion: {e}") from None
+    return _frozen(coeffs)
 #: The keys of the ``target`` object (one of them: the points, or an AprilTag).
 TARGET_KEYS = ("points_O", "apriltag")
 

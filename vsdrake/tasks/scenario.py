@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsdrake.geometry import distortion
 from vsdrake.geometry.projection import validate_intrinsics
 from vsdrake.geometry.se3 import invert_pose
 from vsdrake.tasks.model import Task, TaskSuite, synthesize_views
@@ -25,12 +26,18 @@ class Measurements:
     Attributes
     ----------
     K : (3, 3) intrinsics the planner and controller believe (may differ from the true ones).
-    p_initial, p_desired, p_auxiliary : (N, 2) images of the target (image coordinates).
-    image_bounds : (2, 2) ``[[u_min, u_max], [v_min, v_max]]``.
+    p_initial, p_desired, p_auxiliary : (N, 2) images of the target (image coordinates; with a
+        lens, undistorted with the believed calibration ``K``, ``distortion``).
+    image_bounds : (2, 2) ``[[u_min, u_max], [v_min, v_max]]``, in the coordinates of the
+        images: with a lens, the largest rectangle of undistorted points on the sensor
+        (:func:`~vsdrake.geometry.distortion.undistorted_image_bounds`, believed calibration).
     pixel_size : one pixel in K's units if the camera gives it (messages in pixels), else None.
     feature_radius : how far a feature's marker extends around its point in the images, in K's
         units (0 for points; the rendered camera's discs: their largest image radius in the
         initial and desired views). A point closer than this to the border is lost.
+    distortion : (5,) the believed lens ``[k1, k2, p1, p2, k3]`` that undistorts every
+        measured frame (:class:`~vsdrake.systems.undistortion.FeatureUndistortion`), or None
+        for a pinhole camera.
     """
 
     K: np.ndarray
@@ -40,6 +47,7 @@ class Measurements:
     image_bounds: np.ndarray
     pixel_size: float | None = None
     feature_radius: float = 0.0
+    distortion: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -61,6 +69,9 @@ class Scenario:
     desired_image : ``"exact"`` (the desired image the true camera sees at the goal, without
         noise: specified, or taught and averaged) or ``"measured"`` (one still image with
         ``still_noise_std``).
+    distortion : (5,) the true lens (the camera's only), or None for a pinhole camera.
+    sensor_bounds : (2, 2) the camera's image bounds (raw coordinates), or None: the
+        measurements' bounds (no lens).
     """
 
     name: str
@@ -74,6 +85,8 @@ class Scenario:
     seed: int = 0
     still_noise_std: float = 0.0
     desired_image: str = "exact"
+    distortion: np.ndarray | None = None
+    sensor_bounds: np.ndarray | None = None
 
     @property
     def X_OC_desired(self) -> np.ndarray:
@@ -81,6 +94,9 @@ class Scenario:
 
     @property
     def image_bounds(self) -> np.ndarray:
+        """The camera's (sensor's) image bounds, in its raw image coordinates."""
+        if self.sensor_bounds is not None:
+            return self.sensor_bounds
         return self.measurements.image_bounds
 
 
@@ -94,6 +110,7 @@ def scenario_from_task(
     seed: int = 0,
     desired_image: str = "exact",
     still_frames: int = 1,
+    distortion_believed: np.ndarray | None = None,
 ) -> Scenario:
     """Synthesise the three images of ``task`` (:func:`~vsdrake.tasks.model.synthesize_views`
     of the true camera, plus the still images' noise) and package the scenario.
@@ -117,6 +134,10 @@ def scenario_from_task(
     still_frames : int
         The images taken at rest (initial, auxiliary, a measured desired image) are the mean
         of this many frames: noise ``noise_std / sqrt(still_frames)``.
+    distortion_believed : (5,) array, optional
+        The lens the planner and controller believe (calibration error); defaults to the
+        camera's own. With a lens, each image is distorted by the true one, its noise added,
+        and undistorted with the believed one.
 
     Returns
     -------
@@ -141,16 +162,24 @@ def scenario_from_task(
     X_WO = np.asarray(X_WO, dtype=float)
     views = synthesize_views(suite, task, K_true)
     rng = np.random.default_rng([int(seed), 7919])
+    lens = camera.distortion
+    lens_hat = lens if distortion_believed is None or lens is None else distortion_believed
+    sensor_bounds = np.asarray(camera.image_bounds, dtype=float)
 
     def still(p, std):  # the draws in view order: initial, desired (if noisy), auxiliary
-        return p + rng.normal(0.0, std, p.shape) if std > 0.0 else p
+        if lens is not None:
+            p = distortion.distort_pixels(p, K_true, lens)
+        p = p + rng.normal(0.0, std, p.shape) if std > 0.0 else p
+        return p if lens is None else distortion.undistort_pixels(p, K_hat, lens_hat)
 
     p_initial = still(views.initial, still_std)
     p_desired = still(views.desired, 0.0 if desired_image == "exact" else still_std)
     p_auxiliary = still(views.auxiliary, still_std)
-    meas = Measurements(K_hat, p_initial, p_desired, p_auxiliary,
-                        np.asarray(camera.image_bounds, dtype=float),
-                        pixel_size=camera.pixel_size)
+    bounds = (sensor_bounds if lens is None
+              else distortion.undistorted_image_bounds(sensor_bounds, K_hat, lens_hat))
+    meas = Measurements(K_hat, p_initial, p_desired, p_auxiliary, bounds,
+                        pixel_size=camera.pixel_size,
+                        distortion=None if lens is None else np.asarray(lens_hat, float))
     return Scenario(
         name=task.name,
         K_true=K_true,
@@ -163,4 +192,6 @@ def scenario_from_task(
         seed=int(seed),
         still_noise_std=still_std,
         desired_image=desired_image,
+        distortion=lens,
+        sensor_bounds=sensor_bounds,
     )

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsdrake.geometry import projection, se3
+from vsdrake.geometry import distortion, projection, se3
 from vsdrake.tasks.model import (
     DEFAULT_AUXILIARY_OFFSET_FRACTION,
     CameraModel,
@@ -320,6 +320,7 @@ class _ViewDraws:
     def __init__(self, rng, camera, P, margin_fraction, distance, cone_deg, roll_deg, tilt,
                  max_tries):
         self.rng, self.K, self.P, self.centre = rng, camera.K, P, P.mean(axis=0)
+        self.lens = camera.distortion  # the points must be on the sensor: distorted
         self.bounds = camera.image_bounds + np.outer(margin_fraction * camera.image_size,
                                                      [1.0, -1.0])
         self.margin_fraction, self.distance, self.max_tries = margin_fraction, distance, max_tries
@@ -333,6 +334,8 @@ class _ViewDraws:
         except ValueError:
             self.why["behind"] += 1
             return False
+        if self.lens is not None:
+            p = distortion.distort_pixels(p, self.K, self.lens)
         if not np.all(projection.inside_bounds(p, self.bounds)):
             self.why["outside"] += 1
             return False
