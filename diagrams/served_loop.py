@@ -36,6 +36,7 @@ from vsdrake.systems.lcm_messages import Channels
 from vsdrake.systems.planner import ImageTrajectoryPlanner
 from vsdrake.systems.serve_status import ServeStatusEncoder
 from vsdrake.systems.termination import TaskTermination
+from vsdrake.systems.undistortion import FeatureUndistortion
 from vsdrake.tasks.scenario import Measurements
 from vsdrake.vision.decomposition import HomographyDecomposition
 from vsdrake.vision.discs import disc_colours
@@ -157,6 +158,11 @@ def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np
     meas, T = measurements, config.period_s
     planner, reference = _reference(builder, plan, meas, config)
     features, visible, detector = camera_outputs(builder, station, meas, points_O, T)
+    if meas.distortion is not None:  # the station sends what its lens images: undistort
+        undo = builder.AddNamedSystem("undistortion", FeatureUndistortion(
+            meas.K, meas.distortion, len(points_O)))
+        builder.Connect(features, undo.GetInputPort("features"))
+        features = undo.GetOutputPort("features")
     model = ServoModel.from_views(meas.K, meas.p_initial, decomposition.solution.n,
                                   decomposition.H)
     aged = station.HasOutputPort("image_age")

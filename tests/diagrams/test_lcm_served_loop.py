@@ -216,3 +216,17 @@ def test_the_served_loop_on_the_images_stream_detects_and_converges(tmp_path):
     err_m, err_deg = loop.final_error()
     assert err_m < 0.005 * 1.0 and err_deg < 0.5
     assert loop.k * loop.T < 20.0
+
+
+def test_the_served_loop_undistorts_what_the_stations_lens_images():
+    import dataclasses
+
+    roll = builtin_suite("roll")
+    lensed = dataclasses.replace(roll, camera=dataclasses.replace(
+        roll.camera, distortion=np.array([-0.28, 0.09, 0.001, -0.0005, 0.0])))
+    loop = Lockstep(lensed, "roll_090", RunConfig(distortion_error=0.1))
+    assert "undistortion" in [s.get_name() for s in loop.loop.diagram.GetSystems()]
+    assert loop.run() == SETTLED
+    err_m, err_deg = loop.final_error()
+    distance = float(np.linalg.norm(loop.task.X_OC_desired[:3, 3]))
+    assert err_m < 0.005 * distance and err_deg < 0.5

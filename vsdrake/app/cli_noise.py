@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from vsdrake.setup.config import RunConfig
 from vsdrake.sim.run_options import RunOptions
 
@@ -81,6 +83,7 @@ def check_image_errors(suite, config: RunConfig, noise_option: str = "--noise") 
     cameras = {}
     for t in suite.tasks:
         cameras.setdefault(id(suite.camera_for(t)), (t.name, suite.camera_for(t)))
+    _check_distortion_error(cameras.values(), config.distortion_error)
     pp = max(abs(float(x)) for x in config.principal_point_error)
     for name, camera in cameras.values():
         w, h = camera.image_size
@@ -91,6 +94,30 @@ def check_image_errors(suite, config: RunConfig, noise_option: str = "--noise") 
                     f"{option} {value:g}: larger than the image of task {name!r} "
                     f"({w:g} x {h:g} in K's image units)"
                 )
+
+
+def _check_distortion_error(cameras, error: float) -> None:
+    """``--distortion-error`` needs a lens to be wrong about, and the believed lens must not
+    fold any camera's image (``ValueError`` naming a task otherwise)."""
+    from vsdrake.geometry.distortion import DistortionError, check_invertible
+
+    if error == 0.0:
+        return
+    lensed = [(name, cam) for name, cam in cameras if cam.distortion is not None]
+    if not lensed:
+        raise ValueError(f"--distortion-error {error:g}: the task file's cameras have no lens "
+                         "(camera.distortion); there is no lens to be wrong about")
+    for name, camera in lensed:
+        believed = np.array(camera.distortion, dtype=float)
+        believed[:2] *= 1.0 + error
+        try:
+            check_invertible(believed, camera.K, camera.image_bounds)
+        except DistortionError:
+            raise ValueError(
+                f"--distortion-error {error:g}: the believed lens (k1, k2 = "
+                f"{believed[0]:.4g}, {believed[1]:.4g}) folds the image of task {name!r} over "
+                "itself, so its points cannot be undistorted; give a smaller error"
+            ) from None
 
 
 def add_settle_arguments(r: argparse.ArgumentParser) -> None:

@@ -55,34 +55,43 @@ class SweepGrid:
         else in K's image units.
     focal_errors : relative focal-length errors. principal_point_errors : principal-point
         offsets in K's image units (the same for u and v).
+    distortion_errors : relative errors of the believed lens's k1 and k2 (cameras with a
+        lens).
     within : ``(relative, deg)`` accuracy thresholds counted for each point.
     """
 
     def __init__(self, methods, noise, *, noise_in_px=True, focal_errors=(0.0,),
-                 principal_point_errors=(0.0,), within=((0.005, 0.5), (0.01, 1.0))):
+                 principal_point_errors=(0.0,), within=((0.005, 0.5), (0.01, 1.0)),
+                 distortion_errors=(0.0,)):
         self.methods = tuple(methods)
         self.noise = tuple(float(x) for x in noise)
         self.noise_in_px = bool(noise_in_px)
         self.focal_errors = tuple(float(x) for x in focal_errors)
         self.principal_point_errors = tuple(float(x) for x in principal_point_errors)
+        self.distortion_errors = tuple(float(x) for x in distortion_errors)
         self.within = tuple((float(r), float(d)) for r, d in within)
         unit = "--noise-px" if noise_in_px else "--noise"
         if not self.methods or not self.noise:
             raise ValueError(f"sweep: give at least one method and one {unit} level")
         for option, values in (("--methods", self.methods), (unit, self.noise),
                                ("--focal-error", self.focal_errors),
-                               ("--principal-point-error", self.principal_point_errors)):
+                               ("--principal-point-error", self.principal_point_errors),
+                               ("--distortion-error", self.distortion_errors)):
             _refuse_repeats(option, values)
         if any(not (math.isfinite(x) and x >= 0.0) for x in self.noise):
             raise ValueError(f"{unit}: noise levels must be >= 0, got {list(self.noise)}")
         if any(not -0.5 < f < 0.5 for f in self.focal_errors):
             raise ValueError(f"--focal-error: values must be in (-0.5, 0.5), got "
                              f"{list(self.focal_errors)}")
+        if any(not -1.0 < k < 1.0 for k in self.distortion_errors):
+            raise ValueError(f"--distortion-error: values must be in (-1, 1), got "
+                             f"{list(self.distortion_errors)}")
 
     def points(self):
-        """``(method, noise, focal_error, principal_point_error)`` in table order."""
+        """``(method, focal_error, principal_point_error, distortion_error, noise)`` in table
+        order."""
         return itertools.product(self.methods, self.focal_errors, self.principal_point_errors,
-                                 self.noise)
+                                 self.distortion_errors, self.noise)
 
 
 def _refuse_repeats(option: str, values: tuple) -> None:
@@ -96,12 +105,15 @@ def _refuse_repeats(option: str, values: tuple) -> None:
         seen.add(key)
 
 
-def point_label(method: str, noise: float, focal: float, pp: float, in_px: bool) -> str:
-    """File stem of one grid point, e.g. ``planned_n0.5px_f0_c0``: each number exact
-    (:func:`vsdrake.filenames.number_label`), so distinct points never share a file."""
+def point_label(method: str, noise: float, focal: float, pp: float, in_px: bool,
+                lens: float = 0.0) -> str:
+    """File stem of one grid point, e.g. ``planned_n0.5px_f0_c0`` (``_k0.1`` appended for a
+    distortion error): each number exact (:func:`vsdrake.filenames.number_label`), so
+    distinct points never share a file."""
     unit = "px" if in_px else ""
-    return (f"{method}_n{number_label(noise)}{unit}_f{number_label(focal)}"
-            f"_c{number_label(pp)}")
+    label = (f"{method}_n{number_label(noise)}{unit}_f{number_label(focal)}"
+             f"_c{number_label(pp)}")
+    return label + (f"_k{number_label(lens)}" if lens != 0.0 else "")
 
 
 def _finite(values) -> np.ndarray:
@@ -157,7 +169,9 @@ def sweep_table(rows: list[dict], in_px: bool) -> str:
     """The Markdown table of a sweep (one line per grid point)."""
     within = rows[0]["summary"]["within"] if rows else []
     unit = "noise [px]" if in_px else "noise [K units]"
-    head = ["method", unit, "focal err", "pp err", "refused", "converged"]
+    lens = any(row.get("distortion_error", 0.0) for row in rows)
+    head = ["method", unit, "focal err", "pp err"] + ["lens err"] * lens
+    head += ["refused", "converged"]
     head += [f"≤ {100 * w['relative']:g}% & {w['deg']:g}°" for w in within]
     head += ["pos. median", "pos. p90", "rot. median", "rot. p90", "depth err. median",
              "sim. time median"]
@@ -165,8 +179,9 @@ def sweep_table(rows: list[dict], in_px: bool) -> str:
     for row in rows:
         s, n = row["summary"], row["summary"]["tasks"]
         cells = [row["method"], number_label(row["noise"]), number_label(row["focal_error"]),
-                 number_label(row["principal_point_error"]), f"{s['refused']}/{n}",
-                 f"{s['converged']}/{n}"]
+                 number_label(row["principal_point_error"])]
+        cells += [number_label(row.get("distortion_error", 0.0))] * lens
+        cells += [f"{s['refused']}/{n}", f"{s['converged']}/{n}"]
         cells += [f"{w['tasks']}/{n}" for w in s["within"]]
         cells += [_fmt(s["position_rel_median"], ".3f", 100) + "%",
                   _fmt(s["position_rel_p90"], ".3f", 100) + "%",
@@ -273,13 +288,14 @@ def _run_point(suite, base, grid, out, point, executor, *, scheduler, resume, ov
                on_result, on_point, batch, workers) -> dict:
     """Run one grid point (a ``run`` of the suite on ``executor``, or its own executor if
     None) and return its row."""
-    method, focal, pp, noise = point
+    method, focal, pp, lens, noise = point
     config = replace(
         base, method=method, focal_error=focal, principal_point_error=(pp, pp),
+        distortion_error=lens,
         noise_std=None if grid.noise_in_px else noise,
         noise_px=noise if grid.noise_in_px else None,
     )
-    label = point_label(method, noise, focal, pp, grid.noise_in_px)
+    label = point_label(method, noise, focal, pp, grid.noise_in_px, lens)
     path = out / "runs" / f"{label}.json"
     results = run_suite(suite, config, path, workers=workers, scheduler=scheduler,
                         resume=resume, overwrite=overwrite, on_result=on_result, batch=batch,
@@ -288,7 +304,7 @@ def _run_point(suite, base, grid, out, point, executor, *, scheduler, resume, ov
     log.info("%s: %d/%d converged", label, summary["converged"], summary["tasks"])
     if on_point is not None:
         on_point(label, summary)
-    return {"method": method, "noise": noise, "focal_error": focal,
+    return {"method": method, "noise": noise, "focal_error": focal, "distortion_error": lens,
             "principal_point_error": pp, "results": str(path), "summary": summary}
 
 
@@ -347,10 +363,12 @@ def cmd_sweep(args, cli) -> int:
         focal_errors=_numbers(args.focal_error, "--focal-error"),
         principal_point_errors=_numbers(args.principal_point_error, "--principal-point-error"),
         within=_within(args.within),
+        distortion_errors=_numbers(args.distortion_error, "--distortion-error"),
     )
     suite = load_tasks(args.tasks)
     ns = argparse.Namespace(**vars(args))
     ns.noise, ns.noise_px, ns.focal_error, ns.principal_point_error = None, None, 0.0, None
+    ns.distortion_error = 0.0
     base = cli.config_from_args(ns, methods[0])
     _check_grid_against_images(suite, base, grid)
     check_output_dir(args.out, "--out")
@@ -393,6 +411,8 @@ def _check_grid_against_images(suite, base: RunConfig, grid: SweepGrid) -> None:
                                       noise_std=None if grid.noise_in_px else noise))
     for pp in grid.principal_point_errors:
         check_image_errors(suite, replace(base, principal_point_error=(pp, pp)))
+    for lens in grid.distortion_errors:
+        check_image_errors(suite, replace(base, distortion_error=lens))
 
 
 def add_parser(sub, cli) -> None:
@@ -420,6 +440,9 @@ def add_parser(sub, cli) -> None:
     p.add_argument("--principal-point-error", default="0",
                    help="principal-point offsets in K's image units (u and v), comma-separated "
                         "(default 0)")
+    p.add_argument("--distortion-error", default="0",
+                   help="relative errors of the lens's k1 and k2 the estimation side believes "
+                        "(a camera with distortion), comma-separated (default 0)")
     p.add_argument("--within", nargs="+", default=["0.005,0.5", "0.01,1"],
                    metavar="REL,DEG",
                    help="count the tasks ending within REL of the distance and DEG degrees "

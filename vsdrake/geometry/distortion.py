@@ -484,13 +484,31 @@ def undistorted_image_bounds(
     b = np.asarray(image_bounds, dtype=float)
     if is_zero(coeffs):
         return b.copy()
-    t = np.linspace(0.0, 1.0, samples)
     (u0, u1), (v0, v1) = b
-    u, v = u0 + t * (u1 - u0), v0 + t * (v1 - v0)
-    sides = [np.column_stack([np.full(samples, u0), v]), np.column_stack([np.full(samples, u1), v]),
-             np.column_stack([u, np.full(samples, v0)]), np.column_stack([u, np.full(samples, v1)])]
-    left, right, top, bottom = (undistort_pixels(s, K, coeffs) for s in sides)
-    return np.array([[left[:, 0].max(), right[:, 0].min()], [top[:, 1].max(), bottom[:, 1].min()]])
+    # (side's fixed coordinate, the varying one's range, the axis that varies, the axis that
+    # bounds the rectangle, whether the rectangle's side is the max (left, top) or the min)
+    sides = [(u0, (v0, v1), 1, 0, True), (u1, (v0, v1), 1, 0, False),
+             (v0, (u0, u1), 0, 1, True), (v1, (u0, u1), 0, 1, False)]
+    edge = [_innermost(fixed, span, along, across, is_max, K, coeffs, samples)
+            for fixed, span, along, across, is_max in sides]
+    return np.array([[edge[0], edge[1]], [edge[2], edge[3]]])
+
+
+def _innermost(fixed, span, along, across, is_max, K, coeffs, samples) -> float:
+    """The innermost undistorted coordinate ``across`` of one side of the sensor: sampled,
+    then refined twice around the extreme sample (to ~(1/samples)^3 of the side)."""
+    lo, hi = span
+    best = None
+    for _ in range(3):
+        t = np.linspace(lo, hi, samples)
+        side = np.empty((samples, 2))
+        side[:, along], side[:, 1 - along] = t, fixed
+        c = undistort_pixels(side, K, coeffs)[:, across]
+        i = int(np.argmax(c) if is_max else np.argmin(c))
+        best = c[i] if best is None else (max(best, c[i]) if is_max else min(best, c[i]))
+        step = t[1] - t[0]
+        lo, hi = max(span[0], t[i] - step), min(span[1], t[i] + step)
+    return float(best)
 
 
 def distort_stacked_pixels(uv: ArrayLike, K: ArrayLike, coeffs: ArrayLike) -> np.ndarray:

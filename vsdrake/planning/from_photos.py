@@ -60,7 +60,7 @@ __all__ = [
     "plan_from_photos",
 ]
 
-#: What :func:`undistorted_image_bounds` keeps inside the sampled extremum of each side [px].
+#: What :func:`undistorted_image_bounds` keeps inside the extremum of each side [px].
 BOUNDS_SAFETY_PX = 0.01
 #: Relative difference of the two distances (tag size, auxiliary offset) above which a
 #: warning says so.
@@ -80,13 +80,10 @@ DIRECTION_MISMATCH_DEG = 10.0
 def undistorted_image_bounds(
     K: np.ndarray, coeffs: np.ndarray | None, image_size: tuple[int, int], samples: int = 256
 ) -> np.ndarray:
-    """The axis-aligned rectangle of undistorted pixels seen by the whole sensor.
-
-    Each side of the photo (``[-0.5, W - 0.5] x [-0.5, H - 0.5]``, OpenCV's convention) is
-    undistorted at ``samples`` points; the rectangle's left side is the rightmost undistorted
-    point of the photo's left side, and so on, less :data:`BOUNDS_SAFETY_PX` (the extremum
-    between two samples), so that it lies inside the sensor's undistorted image (for the smooth
-    lens models of real calibrations, whose sides curve monotonically).
+    """The axis-aligned rectangle of undistorted pixels seen by the whole photo: that of
+    :func:`vsdrake.geometry.distortion.undistorted_image_bounds` for the photo's own bounds
+    (``[-0.5, W - 0.5] x [-0.5, H - 0.5]``, OpenCV's convention), less
+    :data:`BOUNDS_SAFETY_PX`.
 
     Parameters
     ----------
@@ -97,7 +94,7 @@ def undistorted_image_bounds(
     image_size : tuple of int
         ``(W, H)`` [px].
     samples : int
-        Points per side.
+        Points per side (each side's extremum is then refined).
 
     Returns
     -------
@@ -113,15 +110,7 @@ def undistorted_image_bounds(
     b = np.array([[-0.5, w - 0.5], [-0.5, h - 0.5]])
     if coeffs is None or distortion.is_zero(coeffs):
         return b
-    t = np.linspace(0.0, 1.0, samples)
-    us, vs = b[0, 0] + t * (w), b[1, 0] + t * (h)
-    left = distortion.undistort_pixels(np.column_stack([np.full(samples, b[0, 0]), vs]), K, coeffs)
-    right = distortion.undistort_pixels(np.column_stack([np.full(samples, b[0, 1]), vs]), K, coeffs)
-    top = distortion.undistort_pixels(np.column_stack([us, np.full(samples, b[1, 0])]), K, coeffs)
-    bottom = distortion.undistort_pixels(
-        np.column_stack([us, np.full(samples, b[1, 1])]), K, coeffs
-    )
-    inner = np.array([[left[:, 0].max(), right[:, 0].min()], [top[:, 1].max(), bottom[:, 1].min()]])
+    inner = distortion.undistorted_image_bounds(b, K, coeffs, samples)
     return inner + BOUNDS_SAFETY_PX * np.array([[1.0, -1.0], [1.0, -1.0]])
 
 

@@ -19,6 +19,8 @@ def _series_label(row: dict) -> str:
         label += f", focal {number_label(100 * row['focal_error'])}%"
     if row["principal_point_error"]:
         label += f", pp {number_label(row['principal_point_error'])}"
+    if row.get("distortion_error"):
+        label += f", lens {number_label(100 * row['distortion_error'])}%"
     return label
 
 

@@ -25,11 +25,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsdrake.control.servo import ControllerConfig
+from vsdrake.geometry import distortion
 from vsdrake.geometry.projection import points_in_camera, project
 from vsdrake.planning.plan import ImagePlan
 from vsdrake.setup.config import RunConfig
 from vsdrake.setup.planning import decompose_measurements, plan_measurements
-from vsdrake.setup.settings import believed_K, controller_for, task_seed
+from vsdrake.setup.settings import (
+    believed_distortion,
+    believed_K,
+    controller_for,
+    task_seed,
+)
 from vsdrake.sim.run_options import stop_rule, task_time_limit
 from vsdrake.sim.stop_rule import TerminationParams
 from vsdrake.tasks import Task, TaskSuite
@@ -91,7 +97,8 @@ def desired_image(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray
     Returns
     -------
     numpy.ndarray, shape (N, 2)
-        In the coordinates of the camera's K.
+        In the coordinates of the camera's K (with a lens: seen through it, then undistorted
+        with the believed calibration, as every image of the loop).
 
     Raises
     ------
@@ -103,11 +110,21 @@ def desired_image(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray
     if np.any(p_C[:, 2] <= 0.0):
         raise ValueError(f"task {task.name!r}: desired view: a target point is behind the camera")
     p = project(K, p_C)
+    lens = suite.camera_for(task).distortion
+    if lens is not None:
+        p = distortion.distort_pixels(p, K, lens)
     if config.desired_image == "measured":
         std = controller_for(suite, task, config).noise_std / np.sqrt(config.still_frames)
         rng = np.random.default_rng([task_seed(config, task), 104729])
         p = p + rng.normal(0.0, std, p.shape)
-    return p
+    return p if lens is None else _undistorted(p, suite, task, config)
+
+
+def _undistorted(p: np.ndarray, suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray:
+    """Raw image points undistorted with the believed calibration (a camera with a lens)."""
+    K = believed_K(suite, task, config)
+    K = np.asarray(suite.camera_for(task).K, dtype=float) if K is None else K
+    return distortion.undistort_pixels(p, K, believed_distortion(suite, task, config))
 
 
 def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initial, p_auxiliary,
@@ -123,7 +140,8 @@ def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initi
     config : RunConfig
         The controller's settings.
     p_initial, p_auxiliary : array_like, shape (N, 2)
-        The initial and auxiliary still images (K's coordinates).
+        The initial and auxiliary still images (K's coordinates, raw: as the camera's lens
+        images them).
     feature_radius : float
         The largest marker radius seen in the images (K's units; 0 for points).
 
@@ -145,10 +163,15 @@ def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initi
         if p.shape != (len(suite.points_O), 2) or not np.all(np.isfinite(p)):
             raise ValueError(f"task {task.name!r}: the {label} view from the camera stream has "
                              f"no whole image of the {len(suite.points_O)} points")
-    meas = Measurements(np.asarray(camera.K, dtype=float) if K is None else K,
-                        views["initial"], desired_image(suite, task, config), views["auxiliary"],
-                        np.asarray(camera.image_bounds, dtype=float),
-                        pixel_size=camera.pixel_size, feature_radius=float(feature_radius))
+    K = np.asarray(camera.K, dtype=float) if K is None else K
+    bounds = np.asarray(camera.image_bounds, dtype=float)
+    lens = believed_distortion(suite, task, config)
+    if lens is not None:
+        views = {label: _undistorted(p, suite, task, config) for label, p in views.items()}
+        bounds = distortion.undistorted_image_bounds(bounds, K, lens)
+    meas = Measurements(K, views["initial"], desired_image(suite, task, config),
+                        views["auxiliary"], bounds, pixel_size=camera.pixel_size,
+                        feature_radius=float(feature_radius), distortion=lens)
     still = controller.noise_std / float(np.sqrt(config.still_frames))
     if config.method == "planned":
         plan, decomposition = plan_measurements(

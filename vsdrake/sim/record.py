@@ -57,7 +57,8 @@ class RunInfo:
     K : numpy.ndarray
         (3, 3) the intrinsics the planner and controller believe.
     image_bounds : numpy.ndarray
-        (2, 2) ``[[u_min, u_max], [v_min, v_max]]`` in K's image units.
+        (2, 2) ``[[u_min, u_max], [v_min, v_max]]`` in K's image units, in the coordinates of
+        the logged features (with a lens: the planner's undistorted rectangle).
     points_O : numpy.ndarray
         (N, 3) target points in the object frame O [m].
     X_WO : numpy.ndarray

@@ -177,7 +177,7 @@ def _task_info(loop, m: int, options, end: tuple[str, str], wall: float, steps: 
         message=end[1],
         K_true=np.array(sc.K_true, dtype=float),
         K=np.array(sc.measurements.K, dtype=float),
-        image_bounds=np.array(sc.image_bounds, dtype=float),
+        image_bounds=np.array(sc.measurements.image_bounds, dtype=float),
         points_O=np.array(sc.points_O, dtype=float),
         X_WO=np.array(sc.X_WO, dtype=float),
         X_OC_desired=np.array(sc.X_OC_desired, dtype=float),
