@@ -96,7 +96,8 @@ def camera_outputs(builder, station, camera, points_O, period_s: float):
     station : System
         The station (:func:`~vsdrake.diagrams.station.make_station`).
     camera : Measurements or CameraModel
-        Its ``image_bounds`` and ``pixel_size`` (the detector's pixel grid).
+        Its sensor's image bounds and ``pixel_size`` (the detector's pixel grid, in raw
+        coordinates).
     points_O : numpy.ndarray, shape (N, 3)
         The target's points (the discs).
     period_s : float
@@ -113,8 +114,10 @@ def camera_outputs(builder, station, camera, points_O, period_s: float):
         raise ValueError("detecting in images needs the camera's pixel_size")
     P = np.asarray(points_O, dtype=float)
     radius, _, _ = board_layout(P, TargetBoard())
+    bounds = (camera.raw_image_bounds if isinstance(camera, Measurements)
+              else camera.image_bounds)
     detector = builder.AddNamedSystem("detector", DiscDetector(
-        disc_colours(len(P)), camera.image_bounds, camera.pixel_size, centres_O=P[:, :2],
+        disc_colours(len(P)), bounds, camera.pixel_size, centres_O=P[:, :2],
         radius_O=radius, period_s=period_s))
     builder.Connect(station.GetOutputPort("color_image"), detector.GetInputPort("color_image"))
     return detector.GetOutputPort("features"), detector.GetOutputPort("visible"), detector
@@ -163,8 +166,12 @@ def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np
             meas.K, meas.distortion, len(points_O)))
         builder.Connect(features, undo.GetInputPort("features"))
         features = undo.GetOutputPort("features")
+    inside = None
+    if plan is not None:  # the planned loop's barrier keeps whole markers in the image
+        r = meas.feature_radius
+        inside = np.asarray(meas.image_bounds, dtype=float) + [[r, -r], [r, -r]]
     model = ServoModel.from_views(meas.K, meas.p_initial, decomposition.solution.n,
-                                  decomposition.H)
+                                  decomposition.H, inside)
     aged = station.HasOutputPort("image_age")
     history = int(np.ceil(HISTORY_S / T)) + 2 if aged else 0
     controller = builder.AddNamedSystem("controller",

@@ -171,7 +171,8 @@ def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initi
         bounds = distortion.undistorted_image_bounds(bounds, K, lens)
     meas = Measurements(K, views["initial"], desired_image(suite, task, config),
                         views["auxiliary"], bounds, pixel_size=camera.pixel_size,
-                        feature_radius=float(feature_radius), distortion=lens)
+                        feature_radius=float(feature_radius), distortion=lens,
+                        sensor_bounds=None if lens is None else camera.image_bounds)
     still = controller.noise_std / float(np.sqrt(config.still_frames))
     if config.method == "planned":
         plan, decomposition = plan_measurements(

@@ -38,6 +38,8 @@ class Measurements:
     distortion : (5,) the believed lens ``[k1, k2, p1, p2, k3]`` that undistorts every
         measured frame (:class:`~vsdrake.systems.undistortion.FeatureUndistortion`), or None
         for a pinhole camera.
+    sensor_bounds : (2, 2) the sensor's image bounds in raw (distorted) coordinates, where a
+        detector works; None: ``image_bounds`` (no lens).
     """
 
     K: np.ndarray
@@ -48,6 +50,12 @@ class Measurements:
     pixel_size: float | None = None
     feature_radius: float = 0.0
     distortion: np.ndarray | None = None
+    sensor_bounds: np.ndarray | None = None
+
+    @property
+    def raw_image_bounds(self) -> np.ndarray:
+        """The sensor's image bounds, in the raw coordinates the camera measures."""
+        return self.image_bounds if self.sensor_bounds is None else self.sensor_bounds
 
 
 @dataclass(frozen=True)
@@ -70,8 +78,6 @@ class Scenario:
         noise: specified, or taught and averaged) or ``"measured"`` (one still image with
         ``still_noise_std``).
     distortion : (5,) the true lens (the camera's only), or None for a pinhole camera.
-    sensor_bounds : (2, 2) the camera's image bounds (raw coordinates), or None: the
-        measurements' bounds (no lens).
     """
 
     name: str
@@ -86,7 +92,6 @@ class Scenario:
     still_noise_std: float = 0.0
     desired_image: str = "exact"
     distortion: np.ndarray | None = None
-    sensor_bounds: np.ndarray | None = None
 
     @property
     def X_OC_desired(self) -> np.ndarray:
@@ -95,9 +100,7 @@ class Scenario:
     @property
     def image_bounds(self) -> np.ndarray:
         """The camera's (sensor's) image bounds, in its raw image coordinates."""
-        if self.sensor_bounds is not None:
-            return self.sensor_bounds
-        return self.measurements.image_bounds
+        return self.measurements.raw_image_bounds
 
 
 def scenario_from_task(
@@ -179,7 +182,8 @@ def scenario_from_task(
               else distortion.undistorted_image_bounds(sensor_bounds, K_hat, lens_hat))
     meas = Measurements(K_hat, p_initial, p_desired, p_auxiliary, bounds,
                         pixel_size=camera.pixel_size,
-                        distortion=None if lens is None else np.asarray(lens_hat, float))
+                        distortion=None if lens is None else np.asarray(lens_hat, float),
+                        sensor_bounds=None if lens is None else sensor_bounds)
     return Scenario(
         name=task.name,
         K_true=K_true,
@@ -193,5 +197,4 @@ def scenario_from_task(
         still_noise_std=still_std,
         desired_image=desired_image,
         distortion=lens,
-        sensor_bounds=sensor_bounds,
     )
