@@ -153,7 +153,7 @@ def test_run_refuses_an_unreachable_goal_before_moving():
         "the arm cannot reach the desired camera pose"
     )
     assert r["refusal"]["kind"] == "reach" and r["refusal"]["where"] == "desired camera pose"
-    assert r["wall_time_s"] < 30.0  # nothing was simulated
+    assert "control_steps" not in r and "sim_time_s" not in r  # nothing was simulated
 
 
 def test_set_up_refuses_a_goal_that_drives_the_arm_into_the_table():
