@@ -480,13 +480,12 @@ class _Sink:
 
     def add(self, *results: dict) -> None:
         """Stream ``results`` (those of one job), then report each (``n_done``: all of them)."""
-        names = []
-        for result in results:
-            result = dict(result, fingerprint=self.fingerprints[result["name"]],
-                          settings=self.settings)
-            self.known[result["name"]] = self.stream.add(result)  # exactly what a resume reads
-            names.append(result["name"])
-            log.debug("%s: %s", result["name"], result.get("status"))
+        entries = [dict(result, fingerprint=self.fingerprints[result["name"]],
+                        settings=self.settings) for result in results]
+        names = [entry["name"] for entry in entries]
+        for entry in self.stream.add_all(entries):  # exactly what a resume reads
+            self.known[entry["name"]] = entry
+            log.debug("%s: %s", entry["name"], entry.get("status"))
         self.done += len(names)
         if self.on_result is not None:
             for name in names:

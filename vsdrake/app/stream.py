@@ -283,12 +283,11 @@ def task_content(suite: TaskSuite, task: Task) -> dict:
     -------
     dict
     """
-    from vsdrake.tasks.files import dump_tasks
+    from vsdrake.tasks.files import dump_target, dump_task
 
-    one = dump_tasks(dataclasses.replace(suite, tasks=(task,), meta={}, arm=None))
-    entry = dict(one["tasks"][0])
+    entry = dump_task(task, suite.points_O)
     entry.pop("meta", None)
-    content = {"camera": suite.camera_for(task).to_dict(), "target": one["target"],
+    content = {"camera": suite.camera_for(task).to_dict(), "target": dump_target(suite),
                "task": entry}
     if suite.arm is not None:
         content["arm"] = _plain(suite.arm.settings())
@@ -300,7 +299,7 @@ def _digest(obj) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
 
 
-def fingerprint(suite: TaskSuite, task: Task, config) -> str:
+def fingerprint(suite: TaskSuite, task: Task, config, settings: dict | None = None) -> str:
     """Hash of :func:`task_content` and :func:`run_settings`: equal fingerprints, same result.
 
     Parameters
@@ -311,13 +310,22 @@ def fingerprint(suite: TaskSuite, task: Task, config) -> str:
         The task.
     config : RunConfig
         The run's settings.
+    settings : dict or None
+        ``run_settings(config)`` if computed already (the fingerprints of a run's tasks).
 
     Returns
     -------
     str
         20 hexadecimal digits.
     """
-    return _digest({"task": task_content(suite, task), "settings": run_settings(config)})
+    settings = run_settings(config) if settings is None else settings
+    return _digest({"task": task_content(suite, task), "settings": settings})
+
+
+def task_fingerprints(suite: TaskSuite, config) -> dict[str, str]:
+    """Task name -> :func:`fingerprint` of every task of ``suite`` (the settings once)."""
+    settings = run_settings(config)
+    return {t.name: fingerprint(suite, t, config, settings) for t in suite.tasks}
 
 
 def fingerprint_set(fingerprints: dict[str, str]) -> str:
@@ -418,7 +426,7 @@ def plan_resume(suite: TaskSuite, config, found: dict[str, dict],
     ResumePlan
     """
     if fingerprints is None:
-        fingerprints = {t.name: fingerprint(suite, t, config) for t in suite.tasks}
+        fingerprints = task_fingerprints(suite, config)
     plan = ResumePlan()
     settings = run_settings(config)
     for name in found.keys() - set(suite.names):
@@ -731,7 +739,7 @@ class ResultStream:
                     f"{other!r}); refusing to change it: use another --out, or --overwrite to "
                     "replace it")
         found = {} if overwrite else self.read()
-        prints = {t.name: fingerprint(suite, t, config) for t in suite.tasks}
+        prints = task_fingerprints(suite, config)
         if resume:
             plan = plan_resume(suite, config, found, outputs, prints)
             log.info("%s", plan.summary())
@@ -774,6 +782,34 @@ class ResultStream:
         self.file.write(line + "\n")
         self.file.flush()
         os.fsync(self.file.fileno())
+
+    def add_all(self, results: list[dict]) -> list[dict]:
+        """Append ``results`` (those of one job), one line each, synced to disk once.
+
+        Parameters
+        ----------
+        results : list of dict
+            Result entries.
+
+        Returns
+        -------
+        list of dict
+            Each as a resume would read it back.
+
+        Raises
+        ------
+        OutputWriteError
+            A line could not be written (disk full); the message names the stream.
+        """
+        lines = [dumps(result) for result in results]
+        if not lines:
+            return []
+        try:
+            self._write("\n".join(lines))
+        except OSError as err:
+            raise write_error(self.path, err, "the results written before are kept: free "
+                              "space and rerun with --resume") from err
+        return [json.loads(line) for line in lines]
 
     def add(self, result: dict) -> dict:
         """Append ``result`` as one line; returns it as a resume would read it back.

@@ -31,6 +31,7 @@ from vsdrake.tasks.model import (
     TaskSuite,
     _context,
     check_keys,
+    default_auxiliary_offset_C,
 )
 from vsdrake.tasks.target import AprilTagTarget
 from vsdrake.tasks.validation import check_required_keys
@@ -225,28 +226,41 @@ def load_tasks(source: str | os.PathLike | dict) -> TaskSuite:
         return _suite_from_dict(_parse(text, fmt), path.parent)
 
 
+def dump_task(task: Task, points_O=None) -> dict:
+    """One task as a JSON/YAML-ready dict (defaults resolved; ``X_WO``/``camera``/``meta`` if
+    set), as :func:`dump_tasks` writes it; a task made outside a suite, without its
+    ``auxiliary_offset_C``, gets the default rule's from ``points_O``."""
+    offset = task.auxiliary_offset_C
+    if offset is None:
+        offset = default_auxiliary_offset_C(task.X_OC_initial, points_O)
+    d = {
+        "name": task.name,
+        "X_OC_initial": task.X_OC_initial.tolist(),
+        "X_OC_desired": task.X_OC_desired.tolist(),
+        "auxiliary_offset_C": offset.tolist(),
+    }
+    if task.X_WO is not None:
+        d["X_WO"] = task.X_WO.tolist()
+    if task.camera is not None:
+        d["camera"] = task.camera.to_dict()
+    if task.meta:
+        d["meta"] = copy.deepcopy(task.meta)
+    return d
+
+
+def dump_target(suite: TaskSuite) -> dict:
+    """The suite's ``target`` as a JSON/YAML-ready dict: the AprilTag, or the points."""
+    if suite.tag is not None:
+        return {"apriltag": suite.tag.to_dict()}
+    return {"points_O": suite.points_O.tolist()}
+
+
 def dump_tasks(suite: TaskSuite) -> dict:
     """The suite as a JSON/YAML-ready dict (defaults resolved; ``X_WO``/``camera`` if set)."""
-    tasks = []
-    for t in suite.tasks:
-        d = {
-            "name": t.name,
-            "X_OC_initial": t.X_OC_initial.tolist(),
-            "X_OC_desired": t.X_OC_desired.tolist(),
-            "auxiliary_offset_C": t.auxiliary_offset_C.tolist(),
-        }
-        if t.X_WO is not None:
-            d["X_WO"] = t.X_WO.tolist()
-        if t.camera is not None:
-            d["camera"] = t.camera.to_dict()
-        if t.meta:
-            d["meta"] = copy.deepcopy(t.meta)
-        tasks.append(d)
     out = {
         "camera": suite.camera.to_dict(),
-        "target": ({"apriltag": suite.tag.to_dict()} if suite.tag is not None
-                   else {"points_O": suite.points_O.tolist()}),
-        "tasks": tasks,
+        "target": dump_target(suite),
+        "tasks": [dump_task(t) for t in suite.tasks],
     }
     if suite.meta:
         out["meta"] = copy.deepcopy(suite.meta)
