@@ -10,6 +10,13 @@ metrics only). :func:`pinhole_camera_factory` is the exact projection,
           ├─────────────────────────────────────────────────────────────▶ DiscDetector ◀──────┘
           └─▶ CameraProjection (depth, features_exact: metrics only)       │ features, visible
 
+With a lens (``RenderedCameraSpec.distortion``) the sensor renders the wider pinhole camera
+that holds every raw pixel's ray, and :class:`~vsdrake.systems.lens_warp.LensWarp` remaps it
+into the distorted raw image between the sensor and the detector (``color_image`` is then the
+raw image); the detector's ``features`` and the exact ``features_exact`` are raw (distorted)
+image coordinates, as :class:`~vsdrake.systems.camera.CameraProjection` with the lens gives
+them.
+
 On the arm the sensor sits on the flange, in the arm plant's own SceneGraph
 (:func:`vsdrake.diagrams.arm_plant.make_arm_camera_plant` with ``render=``); the camera system then
 has no scene of its own and takes the plant's ``color_image`` as a second input
@@ -43,13 +50,16 @@ from vsdrake.diagrams.target_geometry import (
     board_layout,
 )
 
+from vsdrake.geometry.distortion import as_coefficients
 from vsdrake.systems.camera import CameraProjection
 from vsdrake.systems.detector import DiscDetector, TagDetector
+from vsdrake.systems.lens_warp import LensWarp
 from vsdrake.systems.scene_pose import FramePoseFromTransform
 from vsdrake.tasks.scenario import Scenario
 from vsdrake.tasks.target import AprilTagTarget
 from vsdrake.vision.apriltag import DetectorSettings
 from vsdrake.vision.discs import disc_colours, pixel_camera
+from vsdrake.vision.lens_warp import lens_warp_map
 
 __all__ = [
     "RENDERER",
@@ -103,6 +113,11 @@ class RenderedCameraSpec:
         None: the coloured discs.
     tag_settings : DetectorSettings or None
         The tag detector's settings (None: its defaults).
+    distortion : numpy.ndarray or None
+        The true lens ``[k1, k2, p1, p2, k3]`` (:mod:`vsdrake.geometry.distortion`): the
+        sensor renders the wider pinhole camera :meth:`render_camera_info` and
+        :class:`~vsdrake.systems.lens_warp.LensWarp` warps it into the raw image. None (or
+        zeros): a pinhole camera.
     """
 
     K: np.ndarray
@@ -114,6 +129,7 @@ class RenderedCameraSpec:
     bias_correction: bool = True
     tag: AprilTagTarget | None = None
     tag_settings: DetectorSettings | None = None
+    distortion: np.ndarray | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, pixel_size: float | None, **kw):
@@ -123,8 +139,14 @@ class RenderedCameraSpec:
                 "--camera rendered needs camera.pixel_size in the task file (K's image units "
                 "per pixel: 1 when K is in pixels, 1e-5 for 10 um pixels and K in metres)"
             )
+        kw.setdefault("distortion", scenario.distortion)
         return cls(scenario.K_true, scenario.image_bounds, float(pixel_size),
                    scenario.points_O, scenario.X_WO, **kw)
+
+    @property
+    def has_lens(self) -> bool:
+        """Whether the camera has a (non-zero) lens distortion."""
+        return self.distortion is not None and bool(np.any(as_coefficients(self.distortion)))
 
     def camera_info(self) -> CameraInfo:
         """Drake's pixel intrinsics (raises if K has skew or the size is not whole pixels)."""
@@ -132,6 +154,18 @@ class RenderedCameraSpec:
         if abs(K_px[0, 1]) > 1e-12:
             raise ValueError("the rendered camera does not support a skewed K (K[0, 1] != 0)")
         return CameraInfo(width, height, K_px[0, 0], K_px[1, 1], K_px[0, 2], K_px[1, 2])
+
+    def render_camera_info(self) -> CameraInfo:
+        """The camera the sensor renders: :meth:`camera_info` without a lens; with one, the
+        wider pinhole camera that holds every raw pixel's ray
+        (:func:`vsdrake.vision.lens_warp.render_camera`)."""
+        info = self.camera_info()
+        if not self.has_lens:
+            return info
+        warp = lens_warp_map(info.intrinsic_matrix(), info.width(), info.height(),
+                             self.distortion)
+        (w, h), K = warp.render_size, warp.K_render
+        return CameraInfo(w, h, K[0, 0], K[1, 1], K[0, 2], K[1, 2])
 
 
 def add_renderer(scene_graph: SceneGraph) -> None:
@@ -157,7 +191,8 @@ def make_detector(spec: RenderedCameraSpec, period_s: float | None = None):
     """The spec's detector system: :class:`TagDetector` for a tag, else :class:`DiscDetector`."""
     if spec.tag is not None:
         return TagDetector(spec.tag.family, spec.tag.id, spec.image_bounds, spec.pixel_size,
-                           settings=spec.tag_settings, period_s=period_s)
+                           settings=spec.tag_settings, period_s=period_s, K=spec.K,
+                           distortion=spec.distortion if spec.has_lens else None)
     radius, _, _ = board_layout(spec.points_O, spec.board)
     P = np.asarray(spec.points_O, dtype=float)
     return DiscDetector(
@@ -168,8 +203,10 @@ def make_detector(spec: RenderedCameraSpec, period_s: float | None = None):
 
 def make_rgbd_sensor(parent_id, X_PB: RigidTransform, spec: RenderedCameraSpec) -> RgbdSensor:
     """An ``RgbdSensor`` whose body frame B is the camera frame C (z forward, x right, y
-    down, as vsdrake's), posed at ``X_PB`` in the SceneGraph frame ``parent_id``."""
-    core = RenderCameraCore(RENDERER, spec.camera_info(), ClippingRange(0.01, 50.0),
+    down, as vsdrake's), posed at ``X_PB`` in the SceneGraph frame ``parent_id``. With a lens
+    it renders the spec's wider pinhole camera (:meth:`RenderedCameraSpec.render_camera_info`),
+    which :class:`~vsdrake.systems.lens_warp.LensWarp` warps into the raw image."""
+    core = RenderCameraCore(RENDERER, spec.render_camera_info(), ClippingRange(0.01, 50.0),
                             RigidTransform())
     return RgbdSensor(parent_id, X_PB, ColorRenderCamera(core, False),
                       DepthRenderCamera(core, DepthRange(0.011, 49.0)))
@@ -197,14 +234,27 @@ def make_rendered_camera(spec: RenderedCameraSpec, period_s: float | None = None
 
     Ports: input ``X_WC`` (and ``color_image`` when ``with_scene=False``); outputs
     ``features``, ``visible`` (detected), ``depth`` (ground truth), ``features_exact`` (the
-    exact projection, metrics only) and, with its own scene, ``color_image``.
+    exact projection, metrics only) and, with its own scene, ``color_image``. With a lens
+    (``spec.distortion``) the input ``color_image`` is the sensor's wide pinhole render
+    (:meth:`RenderedCameraSpec.render_camera_info`), a ``lens_warp``
+    (:class:`~vsdrake.systems.lens_warp.LensWarp`) turns it into the raw image the detector
+    reads and the output ``color_image`` is, and ``features_exact`` is the raw (distorted)
+    projection.
     """
     check_rendering()
     P = np.asarray(spec.points_O, dtype=float)
     builder = DiagramBuilder()
     detector = builder.AddNamedSystem("detector", make_detector(spec, period_s))
     truth = builder.AddNamedSystem("projection", CameraProjection(
-        spec.K, P, spec.X_WO, spec.image_bounds))
+        spec.K, P, spec.X_WO, spec.image_bounds,
+        distortion=spec.distortion if spec.has_lens else None))
+    image_in = detector.GetInputPort("color_image")  # where the raw image goes
+    image_out = None  # the raw image (with its own scene)
+    if spec.has_lens:
+        warp = builder.AddNamedSystem("lens_warp", LensWarp(
+            spec.K, spec.image_bounds, spec.pixel_size, spec.distortion))
+        builder.Connect(warp.GetOutputPort("color_image"), image_in)
+        image_in, image_out = warp.GetInputPort("color_image"), warp.GetOutputPort("color_image")
     # the ground truth of the very pose each image was taken at
     builder.Connect(detector.GetOutputPort("X_WC_image"), truth.GetInputPort("X_WC"))
     pose_in = [detector.GetInputPort("X_WC")]
@@ -219,11 +269,12 @@ def make_rendered_camera(spec: RenderedCameraSpec, period_s: float | None = None
         sensor = builder.AddNamedSystem("rgbd_sensor",
                                         make_rgbd_sensor(frame, RigidTransform(), spec))
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-        builder.Connect(sensor.color_image_output_port(), detector.GetInputPort("color_image"))
-        builder.ExportOutput(sensor.color_image_output_port(), "color_image")
+        builder.Connect(sensor.color_image_output_port(), image_in)
+        builder.ExportOutput(sensor.color_image_output_port() if image_out is None else image_out,
+                             "color_image")
         pose_in.append(mover.GetInputPort("X_WF"))
     else:
-        builder.ExportInput(detector.GetInputPort("color_image"), "color_image")
+        builder.ExportInput(image_in, "color_image")
     builder.ExportInput(pose_in[0], "X_WC")
     for port in pose_in[1:]:
         builder.ConnectInput("X_WC", port)

@@ -9,6 +9,12 @@ An AprilTag target's corners are its points; the tag lies inside them, but the d
 the white border around the black square and its corners ``border_margin_px`` inside the
 image, so ``feature_radius`` is one cell of the tag (its largest image size in the initial and
 desired views) plus that margin.
+
+With a lens the views are rendered and detected raw (distorted, as the camera sees them) and
+undistorted with the believed calibration (``measurements.K``, ``measurements.distortion``),
+as :func:`vsdrake.tasks.scenario.scenario_from_task` does for synthesised images: the
+planner works in undistorted coordinates, and so does ``feature_radius`` (a marker's size in
+the undistorted image, where its point is).
 """
 
 from __future__ import annotations
@@ -18,10 +24,11 @@ from dataclasses import replace
 import numpy as np
 
 from vsdrake.diagrams.rendered_camera import RenderedCameraSpec, render_and_detect
+from vsdrake.geometry.distortion import undistort_pixels
 from vsdrake.tasks.model import auxiliary_pose
 from vsdrake.tasks.scenario import Scenario
 from vsdrake.vision.apriltag import DetectorSettings, family_info, observe_tag
-from vsdrake.vision.discs import detect_discs_and_radii, disc_colours
+from vsdrake.vision.discs import detect_discs_and_radii, disc_colours, pixels_to_image
 
 __all__ = ["render_measurements"]
 
@@ -43,8 +50,9 @@ def render_measurements(scenario: Scenario, spec: RenderedCameraSpec,
     Returns
     -------
     Scenario
-        With the detected images, ``feature_radius`` the largest disc radius seen in the
-        initial and desired images (K's units), and ``still_noise_std`` the per-frame noise
+        With the detected images (undistorted with the believed lens, if any),
+        ``feature_radius`` the largest disc radius seen in the initial and desired images
+        (K's units, undistorted), and ``still_noise_std`` the per-frame noise
         level (one render per still image: averaging frames would not reduce a detection error
         that is the same in every frame).
 
@@ -64,18 +72,43 @@ def render_measurements(scenario: Scenario, spec: RenderedCameraSpec,
         if not np.all(v):
             why = _why_not_visible(spec, v, picture)
             raise ValueError(f"task {scenario.name!r}: {label} view: {why}")
-        images[label] = f
+        images[label] = _undistorted(scenario, f)
     if spec.tag is not None:
         radius_px = max(_tag_cell_px(images[label], spec) for label in ("initial", "desired"))
         radius_px += (spec.tag_settings or DetectorSettings()).border_margin_px
     else:
         colours = disc_colours(len(spec.points_O))
-        radius_px = max(float(np.nanmax(detect_discs_and_radii(pictures[label], colours)[3]))
+        radius_px = max(_disc_radius_px(scenario, spec, pictures[label], colours)
                         for label in ("initial", "desired"))
     meas = replace(scenario.measurements, p_initial=images["initial"],
                    p_desired=images["desired"], p_auxiliary=images["auxiliary"],
                    feature_radius=radius_px * spec.pixel_size)
     return replace(scenario, measurements=meas, still_noise_std=scenario.noise_std)
+
+
+def _undistorted(scenario: Scenario, points: np.ndarray) -> np.ndarray:
+    """Detected (raw) image points (N, 2) undistorted with the believed calibration (the
+    points themselves without a lens)."""
+    lens = scenario.measurements.distortion
+    if lens is None:
+        return points
+    return undistort_pixels(points, scenario.measurements.K, lens)
+
+
+def _disc_radius_px(scenario: Scenario, spec: RenderedCameraSpec, picture: np.ndarray,
+                    colours: np.ndarray) -> float:
+    """The largest disc radius of a rendered view [px]; with a lens, in the undistorted
+    image (each disc's raw radius stretched by the undistortion around its centre)."""
+    centres_px, _, _, radii_px = detect_discs_and_radii(picture, colours)
+    if scenario.measurements.distortion is None:
+        return float(np.nanmax(radii_px))
+    ok = np.isfinite(radii_px)
+    c = pixels_to_image(np.asarray(centres_px, float)[ok], spec.image_bounds, spec.pixel_size)
+    r = np.asarray(radii_px, float)[ok, None, None] * spec.pixel_size
+    rim = c[:, None, :] + r * np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    c_u, rim_u = (_undistorted(scenario, a.reshape(-1, 2)) for a in (c, rim))
+    stretched = np.linalg.norm(rim_u.reshape(rim.shape) - c_u[:, None, :], axis=-1).max(axis=1)
+    return float(stretched.max() / spec.pixel_size)
 
 
 def _why_not_visible(spec: RenderedCameraSpec, visible: np.ndarray, picture: np.ndarray) -> str:

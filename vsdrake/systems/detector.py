@@ -12,12 +12,14 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgba8U
 
+from vsdrake.geometry.distortion import as_coefficients, is_zero
 from vsdrake.vision.apriltag import DetectorSettings, observe_tag, tag_roi
 from vsdrake.vision.discs import (
     DetectionParams,
     correct_perspective_bias,
     detect_discs,
     image_to_pixels,
+    pixel_camera,
     pixels_to_image,
 )
 
@@ -231,6 +233,18 @@ class DiscDetector(_ImageDetector):
 _OPENCV_TO_CORNER_ORIGIN = 0.5
 
 
+def _opencv_lens(K, coeffs, image_bounds, pixel_size) -> tuple:
+    """``(K_px, coeffs)`` for :func:`~vsdrake.vision.apriltag.observe_tag` (pixel intrinsics
+    in OpenCV's convention), or ``(None, None)`` without a lens."""
+    if coeffs is None or is_zero(coeffs):
+        return None, None
+    if K is None:
+        raise ValueError("TagDetector: distortion given without K")
+    K_px = pixel_camera(K, image_bounds, pixel_size)[0]
+    K_px[:2, 2] -= _OPENCV_TO_CORNER_ORIGIN
+    return K_px, as_coefficients(coeffs)
+
+
 class TagDetector(_ImageDetector):
     """Finds the target AprilTag's 4 corners in a colour image
     (:func:`vsdrake.vision.apriltag.observe_tag`).
@@ -281,6 +295,13 @@ class TagDetector(_ImageDetector):
         bounding box's larger side (at least 32 px); None: no region.
     period_s : float or None
         Camera frame period [s] (see :class:`DiscDetector`).
+    K : array_like, shape (3, 3), optional
+        The camera's intrinsics in K's image units; needed with ``distortion``.
+    distortion : array_like, shape (4,) or (5,), optional
+        The image's lens ``[k1, k2, p1, p2(, k3)]``: the tag found in the raw image is
+        detected again in an undistorted patch (the lens curves its straight edges;
+        :func:`~vsdrake.vision.apriltag.observe_tag`), its corners still raw image
+        coordinates.
     """
 
     def __init__(
@@ -293,12 +314,15 @@ class TagDetector(_ImageDetector):
         settings: DetectorSettings | None = None,
         roi_margin: float | None = 0.5,
         period_s: float | None = None,
+        K=None,
+        distortion=None,
     ):
         self._family = str(family)
         self._tag_id = int(tag_id)
         self._settings = settings or DetectorSettings()
         self._roi_margin = None if roi_margin is None else float(roi_margin)
         self.roi_misses = 0  # diagnostics (outside the Context): region searches that missed
+        self._lens = _opencv_lens(K, distortion, image_bounds, pixel_size)
         super().__init__(4, image_bounds, pixel_size, period_s)
 
     def observe(self, rgba: np.ndarray, previous_corners: np.ndarray | None = None):
@@ -319,11 +343,12 @@ class TagDetector(_ImageDetector):
         gray = rgba[..., 1] if rgba.ndim == 3 else rgba
         if self._roi_margin is not None and previous_corners is not None:
             roi = tag_roi(previous_corners, gray.shape, self._roi_margin)
-            obs = observe_tag(gray, self._family, self._tag_id, self._settings, roi=roi)
+            obs = observe_tag(gray, self._family, self._tag_id, self._settings, *self._lens,
+                              roi=roi)
             if obs.visible:
                 return obs
             self.roi_misses += 1
-        return observe_tag(gray, self._family, self._tag_id, self._settings)
+        return observe_tag(gray, self._family, self._tag_id, self._settings, *self._lens)
 
     def detect(self, rgba: np.ndarray, previous: Detection | None = None):
         """Features (8,) in K's image coordinates and visibility (4,) of one image; the region

@@ -1,0 +1,132 @@
+"""The rendered camera with a lens: the sensor renders the wide pinhole camera, LensWarp makes
+the raw image, the detected tag corners match the exact distorted projection, and the camera
+on an external scene (the arm's) sees the same; without a lens nothing changes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import vsdrake.diagrams.rendered_camera as rc
+from pydrake.math import RigidTransform
+
+from vsdrake.geometry.distortion import distort_pixels
+from vsdrake.geometry.projection import points_in_camera, project
+from vsdrake.geometry.se3 import invert_pose, pose
+from vsdrake.tasks.suites import look_at_view_pose
+from vsdrake.tasks.target import AprilTagTarget
+from vsdrake.vision.lens_warp import lens_warp_map
+
+TAG = AprilTagTarget("tag36h11", 7, 0.12)
+# a 320 x 240 camera (f = 250 px): small enough to render fast, the tag still ~60-90 px wide
+K = np.array([[250.0, 0.0, 160.0], [0.0, 250.0, 120.0], [0.0, 0.0, 1.0]])
+BOUNDS = np.array([[0.0, 320.0], [0.0, 240.0]])
+LENS = np.array([-0.28, 0.09, 0.001, -0.0005, 0.0])
+X_WO = pose(np.eye(3), np.array([0.2, -0.1, 1.0]))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def can_render():
+    try:
+        rc.check_rendering()
+    except rc.RenderUnavailableError as err:
+        pytest.skip(str(err))
+
+
+def _spec(lens=LENS):
+    return rc.RenderedCameraSpec(K, BOUNDS, 1.0, TAG.points_O(), X_WO, tag=TAG, distortion=lens)
+
+
+def _exact_raw(X_WC, lens=LENS):
+    p = project(K, points_in_camera(invert_pose(X_WO) @ X_WC, TAG.points_O()))
+    return distort_pixels(p, K, lens)
+
+
+def _poses(n, seed):
+    """0.33-0.45 m, a 35 deg cone, any roll, the tag off the axis (where the lens bends it)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        X_OC = look_at_view_pose(
+            np.zeros(3),
+            rng.uniform(0.33, 0.45),
+            np.arccos(rng.uniform(np.cos(np.radians(35.0)), 1.0)),
+            rng.uniform(0, 2 * np.pi),
+            rng.uniform(-np.pi, np.pi),
+            np.radians(rng.uniform(8.0, 14.0)),
+            rng.uniform(0, 2 * np.pi),
+        )
+        out.append(X_WO @ X_OC)
+    return out
+
+
+def test_the_sensor_renders_the_wide_camera_and_the_camera_outputs_the_raw_image():
+    spec = _spec()
+    info, wide = spec.camera_info(), spec.render_camera_info()
+    warp = lens_warp_map(info.intrinsic_matrix(), 320, 240, LENS)
+    assert (wide.width(), wide.height()) == warp.render_size
+    assert wide.width() > 320 and wide.height() > 240
+    assert (wide.focal_x(), wide.focal_y()) == (info.focal_x(), info.focal_y())
+    camera = rc.make_rendered_camera(spec)
+    sensor = camera.GetSubsystemByName("rgbd_sensor")
+    assert camera.GetSubsystemByName("lens_warp") is not None
+    context = camera.CreateDefaultContext()
+    X_WC = _poses(1, 0)[0]
+    camera.GetInputPort("X_WC").FixValue(context, RigidTransform(X_WC))
+    image = camera.GetOutputPort("color_image").Eval(context)
+    render = sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(context))
+    assert (image.width(), image.height()) == (320, 240)
+    assert (render.width(), render.height()) == warp.render_size
+    exact = camera.GetOutputPort("features_exact").Eval(context).reshape(-1, 2)
+    np.testing.assert_allclose(exact, _exact_raw(X_WC), atol=1e-9)  # raw, like the detector
+
+
+def test_detected_corners_match_the_exact_distorted_projection():
+    poses = _poses(6, 1)
+    out = rc.render_and_detect(_spec(), poses)
+    assert all(v.all() for _, v, _ in out)
+    err = np.array(
+        [np.linalg.norm(f - _exact_raw(X), axis=1) for X, (f, _, _) in zip(poses, out, strict=True)]
+    )
+    # the lens moves these corners by pixels: a missing or mis-centred warp would show
+    moved = np.array([np.linalg.norm(_exact_raw(X) - _exact_raw(X, None), axis=1) for X in poses])
+    assert np.median(moved) > 1.0 and moved.max() > 4.0
+    assert np.median(err) <= 0.15 and err.max() <= 0.5, err
+
+
+def test_the_camera_on_an_external_scene_warps_its_render():
+    """with_scene=False (the arm's camera): the input is the sensor's wide render."""
+    spec = _spec()
+    own = rc.make_rendered_camera(spec)
+    ctx = own.CreateDefaultContext()
+    X_WC = RigidTransform(_poses(1, 2)[0])
+    own.GetInputPort("X_WC").FixValue(ctx, X_WC)
+    sensor = own.GetSubsystemByName("rgbd_sensor")
+    render = sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx))
+    external = rc.make_rendered_camera(spec, with_scene=False)
+    ctx2 = external.CreateDefaultContext()
+    external.GetInputPort("X_WC").FixValue(ctx2, X_WC)
+    external.GetInputPort("color_image").FixValue(ctx2, render)
+    for port in ("features", "visible", "features_exact"):
+        np.testing.assert_array_equal(
+            external.GetOutputPort(port).Eval(ctx2), own.GetOutputPort(port).Eval(ctx)
+        )
+    assert own.GetOutputPort("visible").Eval(ctx).all()
+
+
+def test_without_a_lens_the_camera_is_the_pinhole_one():
+    for lens in (None, np.zeros(5)):
+        spec = _spec(lens)
+        assert not spec.has_lens
+        info, wide = spec.camera_info(), spec.render_camera_info()
+        assert (wide.width(), wide.height()) == (info.width(), info.height()) == (320, 240)
+        np.testing.assert_array_equal(wide.intrinsic_matrix(), info.intrinsic_matrix())
+        camera = rc.make_rendered_camera(spec)
+        names = sorted(system.get_name() for system in camera.GetSystems())
+        assert names == [
+            "camera_frame_pose",
+            "detector",
+            "projection",
+            "rgbd_sensor",
+            "scene_graph",
+        ]
+        assert camera.GetSubsystemByName("projection")._lens is None  # a pinhole projection
