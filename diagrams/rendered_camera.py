@@ -230,7 +230,7 @@ def make_rendered_camera(spec: RenderedCameraSpec, period_s: float | None = None
         - visible
         - depth
         - features_exact
-        - color_image (with its own scene)
+        - color_image (with its own scene or a lens)
 
     Ports: input ``X_WC`` (and ``color_image`` when ``with_scene=False``); outputs
     ``features``, ``visible`` (detected), ``depth`` (ground truth), ``features_exact`` (the
@@ -238,8 +238,8 @@ def make_rendered_camera(spec: RenderedCameraSpec, period_s: float | None = None
     (``spec.distortion``) the input ``color_image`` is the sensor's wide pinhole render
     (:meth:`RenderedCameraSpec.render_camera_info`), a ``lens_warp``
     (:class:`~vsdrake.systems.lens_warp.LensWarp`) turns it into the raw image the detector
-    reads and the output ``color_image`` is, and ``features_exact`` is the raw (distorted)
-    projection.
+    reads and the output ``color_image`` is (also without its own scene), and
+    ``features_exact`` is the raw (distorted) projection.
     """
     check_rendering()
     P = np.asarray(spec.points_O, dtype=float)
@@ -275,6 +275,8 @@ def make_rendered_camera(spec: RenderedCameraSpec, period_s: float | None = None
         pose_in.append(mover.GetInputPort("X_WF"))
     else:
         builder.ExportInput(image_in, "color_image")
+        if image_out is not None:  # the raw image (the input is the wide render)
+            builder.ExportOutput(image_out, "color_image")
     builder.ExportInput(pose_in[0], "X_WC")
     for port in pose_in[1:]:
         builder.ConnectInput("X_WC", port)
@@ -365,12 +367,20 @@ def rendered_camera_metrics(camera: Diagram, record) -> dict:
     ``detection_error_px_rms`` / ``_max``: detected against exactly projected disc centres, over
     the visible points of every logged frame [px] (metrics only); ``render_detect_time_ms_mean``
     (and its two parts): wall time per rendered frame; ``rendered_frames``.
+
+    The detected features are the camera's own (``camera_features`` in ``record.extra``), or
+    the measured ones (``record.features``) without a lens; with a lens the measured ones are
+    undistorted while ``features_exact`` is raw, so without ``camera_features`` there is no
+    detection error (rather than a wrong one).
     """
     detector = camera.GetSubsystemByName("detector")
     exact = record.extra.get("camera_features_exact")
+    detected = record.extra.get("camera_features")
+    if detected is None and not camera.HasSubsystemNamed("lens_warp"):
+        detected = record.features
     out = {"camera": "rendered"}
-    if exact is not None and len(exact):
-        err = detection_errors_px(record.features, exact, record.visible, detector.pixel_size)
+    if exact is not None and len(exact) and detected is not None:
+        err = detection_errors_px(detected, exact, record.visible, detector.pixel_size)
         err = err[np.isfinite(err)]
         if err.size:
             out["detection_error_px_rms"] = float(np.sqrt(np.mean(err**2)))

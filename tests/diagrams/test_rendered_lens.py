@@ -130,3 +130,64 @@ def test_without_a_lens_the_camera_is_the_pinhole_one():
             "scene_graph",
         ]
         assert camera.GetSubsystemByName("projection")._lens is None  # a pinhole projection
+
+
+def test_a_rendered_task_with_a_lens_converges(tmp_path):
+    """Task 0 of the issue's lens suite (``vsdrake tasks random --n 1 --seed 17 --tag
+    tag36h11:7:0.12 --focal-px 900 --distance-max 0.5 ... --distortion -0.28 0.09 0.001
+    -0.0005``) on the camera scaled to 320 x 240 (f = 225 px, the same rays, the same lens):
+    planned from rendered, detected and undistorted images, servoed on rendered raw images.
+    (Measured: converged 0.34% of the distance and 0.17 deg off, 434 frames, 20 s of CPU.)"""
+    import json
+
+    from vsdrake.app.cli import main
+    from vsdrake.app.run import run_task
+    from vsdrake.setup.config import RunConfig
+    from vsdrake.tasks import load_tasks
+
+    path = tmp_path / "lens.json"
+    args = [
+        "tasks",
+        "random",
+        "--n",
+        "1",
+        "--seed",
+        "17",
+        "--tag",
+        "tag36h11:7:0.12",
+        "--focal-px",
+        "900",
+        "--distance-min",
+        "0.35",
+        "--distance-max",
+        "0.5",
+        "--cone-deg",
+        "45",
+        "--roll-deg",
+        "180",
+        "--pixel-size",
+        "1",
+        "--distortion",
+        "-0.28",
+        "0.09",
+        "0.001",
+        "-0.0005",
+        "--out",
+        str(path),
+    ]
+    assert main(args) == 0
+    data = json.loads(path.read_text())
+    camera = data["camera"]
+    camera["K"] = (0.25 * np.array(camera["K"]) * [[1], [1], [4]]).tolist()  # K[2, 2] stays 1
+    camera["image_bounds"] = (0.25 * np.array(camera["image_bounds"])).tolist()
+    path.write_text(json.dumps(data))
+    suite = load_tasks(path)
+    task = suite.tasks[0]
+    result = run_task(suite, task.name, RunConfig(camera="rendered")).to_json()
+    distance = np.linalg.norm(task.X_OC_desired[:3, 3])
+    assert result["status"] == "converged", result.get("message")
+    # a small camera: its detection limits the pose to about a percent of the distance
+    assert result["final_position_error_m"] <= 0.015 * distance, result
+    assert result["final_rotation_error_deg"] <= 1.0, result
+    if "detection_error_px_rms" in result:  # raw detected vs raw exact (camera_features)
+        assert result["detection_error_px_rms"] <= 0.3, result
