@@ -191,3 +191,83 @@ def test_a_rendered_task_with_a_lens_converges(tmp_path):
     assert result["final_rotation_error_deg"] <= 1.0, result
     if "detection_error_px_rms" in result:  # raw detected vs raw exact (camera_features)
         assert result["detection_error_px_rms"] <= 0.3, result
+
+
+def _lens_suite(tmp_path, lens=True):
+    """One task of the issue's lens suite on the camera scaled to 320 x 240, the tag 14-18 deg
+    off the optical axis (where the lens moves it)."""
+    import json
+
+    from vsdrake.app.cli import main
+    from vsdrake.tasks import load_tasks
+
+    path = tmp_path / f"lens_{lens}.json"
+    args = [
+        "tasks",
+        "random",
+        "--n",
+        "1",
+        "--seed",
+        "17",
+        "--tag",
+        "tag36h11:7:0.12",
+        "--focal-px",
+        "900",
+        "--distance-min",
+        "0.35",
+        "--distance-max",
+        "0.5",
+        "--cone-deg",
+        "45",
+        "--roll-deg",
+        "180",
+        "--tilt-min-deg",
+        "14",
+        "--tilt-deg",
+        "18",
+        "--pixel-size",
+        "1",
+        "--out",
+        str(path),
+    ]
+    if lens:
+        args[-2:-2] = ["--distortion", *map(str, LENS[:4])]
+    assert main(args) == 0
+    data = json.loads(path.read_text())
+    camera = data["camera"]
+    camera["K"] = (0.25 * np.array(camera["K"]) * [[1], [1], [4]]).tolist()  # K[2, 2] stays 1
+    camera["image_bounds"] = (0.25 * np.array(camera["image_bounds"])).tolist()
+    path.write_text(json.dumps(data))
+    return load_tasks(path)
+
+
+def test_taught_images_are_detected_raw_and_undistorted_with_the_believed_lens(tmp_path):
+    from vsdrake.setup.config import RunConfig
+    from vsdrake.setup.prepare import measured_scenario
+    from vsdrake.setup.rendered import render_measurements
+    from vsdrake.setup.settings import controller_for
+    from vsdrake.tasks.model import synthesize_views
+
+    radius = {}
+    for lens in (False, True):
+        suite = _lens_suite(tmp_path, lens)
+        task = suite.tasks[0]
+        config = RunConfig(camera="rendered")
+        scenario = measured_scenario(suite, task, config, controller_for(suite, task, config))
+        spec = rc.RenderedCameraSpec.from_scenario(scenario, 1.0, tag=suite.tag)
+        assert spec.has_lens == lens
+        taught = render_measurements(scenario, spec, task.auxiliary_offset_C)
+        views = synthesize_views(suite, task, scenario.K_true)  # exact pinhole images
+        m = taught.measurements
+        for got, exact in (
+            (m.p_initial, views.initial),
+            (m.p_desired, views.desired),
+            (m.p_auxiliary, views.auxiliary),
+        ):
+            # undistorted (measured: <= 0.47 px); the raw corners are up to 5.7 px off
+            assert np.linalg.norm(got - exact, axis=1).max() <= 0.6, (lens, got - exact)
+            lensed = np.linalg.norm(distort_pixels(exact, K, LENS) - exact, axis=1).max()
+            assert lensed > 2.0
+        radius[lens] = m.feature_radius
+    # a cell of the tag, in undistorted pixels: the barrel lens shrinks the raw one
+    assert radius[True] >= radius[False] - 0.2

@@ -23,11 +23,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from vsdrake.diagrams.rendered_camera import RenderedCameraSpec, render_and_detect
+from vsdrake.diagrams.rendered_camera import (
+    RenderedCameraSpec,
+    make_detector,
+    render_and_detect,
+)
 from vsdrake.geometry.distortion import undistort_pixels
 from vsdrake.tasks.model import auxiliary_pose
 from vsdrake.tasks.scenario import Scenario
-from vsdrake.vision.apriltag import DetectorSettings, family_info, observe_tag
+from vsdrake.vision.apriltag import DetectorSettings, family_info
 from vsdrake.vision.discs import detect_discs_and_radii, disc_colours, pixels_to_image
 
 __all__ = ["render_measurements"]
@@ -116,8 +120,7 @@ def _why_not_visible(spec: RenderedCameraSpec, visible: np.ndarray, picture: np.
     if spec.tag is None:
         return (f"disc(s) {np.flatnonzero(~visible).tolist()} not visible whole in the "
                 "rendered image")
-    obs = observe_tag(picture[..., 1], spec.tag.family, spec.tag.id,
-                      spec.tag_settings or DetectorSettings())
+    obs = make_detector(spec).observe(picture)  # the loop's detector (and lens)
     return f"the AprilTag is not visible in the rendered image ({obs.reason or 'lost'})"
 
 
