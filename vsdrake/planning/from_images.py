@@ -94,12 +94,7 @@ def plan_from_images(
         notes.append(note)
     if notes:
         plan = replace(plan, warnings=tuple(notes) + plan.warnings)
-    # the refined model's final image differs from the measured desired one by the fit's
-    # residual (noise, calibration error): the reference ends exactly at the desired image
-    # (sampled once: the per-frame stacks of this plain plan are never needed)
-    end = np.asarray(p_desired, dtype=float) - plan.sample_phase(1.0).features_desired[0]
-    return EndCorrectedPlan(**{f.name: getattr(plan, f.name) for f in fields(plan)},
-                            end_offset=end), dec  # fmt: skip
+    return _ending_at(plan, p_desired), dec
 
 
 @dataclass(frozen=True)
@@ -123,6 +118,18 @@ class EndCorrectedPlan(ImagePlan):
             features_desired=out.features_desired + out.s[:, None, None] * off,
             features_desired_dot=out.features_desired_dot + np.multiply.outer(rate, off),
         )
+
+
+def _ending_at(plan: ImagePlan, p_desired: np.ndarray) -> EndCorrectedPlan:
+    """``plan`` whose reference ends exactly at the measured desired image ``p_desired``.
+
+    The refined model's final image differs from the measured desired one by the fit's
+    residual (noise, calibration error); the plain plan is sampled once, at its end (the
+    per-frame stacks of this plain plan are never needed).
+    """
+    end = np.asarray(p_desired, dtype=float) - plan.sample_phase(1.0).features_desired[0]
+    return EndCorrectedPlan(**{f.name: getattr(plan, f.name) for f in fields(plan)},
+                            end_offset=end)  # fmt: skip
 
 
 def _feasible_for_all(plan: ImagePlan, dec: HomographyDecomposition, plan_under):

@@ -332,6 +332,48 @@ def _with_flatness_warning(geometry: PhotoGeometry) -> PhotoGeometry:
     return replace(geometry, warnings=geometry.warnings + (note,))
 
 
+@dataclass(frozen=True)
+class _PlanningCorners:
+    """The corners a plan from photos starts from, and what their decompositions say.
+
+    Attributes
+    ----------
+    p_px : numpy.ndarray, shape (3, 4, 2)
+        The undistorted corners of the initial, desired and auxiliary photos, replaced by the
+        fitted squares' images with the square fit [undistorted px].
+    decomposition : HomographyDecomposition
+        The decomposition of ``p_px``.
+    detected : HomographyDecomposition
+        The decomposition of the undistorted detected corners (before the square fit).
+    residual_px : tuple of float
+        Per photo, the square fit's RMS corner residual [px] (empty without the fit).
+    noise_px : float or None
+        The corner noise std of the decompositions' tests [px] (None: estimated by them).
+    """
+
+    p_px: np.ndarray
+    decomposition: HomographyDecomposition
+    detected: HomographyDecomposition
+    residual_px: tuple[float, ...]
+    noise_px: float | None
+
+
+def _planning_corners(
+    K, coeffs, corners_px, noise_px: float | None, square: bool
+) -> _PlanningCorners:
+    """The raw corners undistorted, fitted as squares if ``square``, and decomposed."""
+    p = distortion.undistort_pixels(corners_px, K, coeffs)
+    dec_detected = decompose_with_auxiliary(K, *p, noise_std=noise_px, pixel_size=1.0)
+    dec, residual, noise = dec_detected, (), noise_px
+    if square:
+        p, res = square_corners(p, K)
+        residual = tuple(float(r) for r in res)
+        if noise is None:  # fitted corners are exactly consistent: the noise is the fits'
+            noise = square_noise_px(res)
+        dec = decompose_with_auxiliary(K, *p, noise_std=noise, pixel_size=1.0)
+    return _PlanningCorners(p, dec, dec_detected, residual, noise)
+
+
 def plan_from_photos(
     K: np.ndarray,
     coeffs: np.ndarray | None,
@@ -390,33 +432,16 @@ def plan_from_photos(
         Bad corners or offset, a lens model not invertible at the corners, or no plan.
     """
     corners_px, offset_C = _checked_photo_inputs(corners_px, offset_C, size_m)
-    p = distortion.undistort_pixels(corners_px, K, coeffs)
-    dec_detected = decompose_with_auxiliary(K, *p, noise_std=noise_px, pixel_size=1.0)
-    dec, residual, noise = dec_detected, (), noise_px
-    if square:
-        p, res = square_corners(p, K)
-        residual = tuple(float(r) for r in res)
-        if noise is None:  # fitted corners are exactly consistent: the noise is the fits'
-            noise = square_noise_px(res)
-        dec = decompose_with_auxiliary(K, *p, noise_std=noise, pixel_size=1.0)
+    corners = _planning_corners(K, coeffs, corners_px, noise_px, square)
     bounds = undistorted_image_bounds(K, coeffs, image_size)
     geometry = _with_flatness_warning(
-        replace(photo_geometry(dec, size_m, offset_C, dec_detected),
-                square_residual_px=residual))  # fmt: skip
+        replace(photo_geometry(corners.decomposition, size_m, offset_C, corners.detected),
+                square_residual_px=corners.residual_px))  # fmt: skip
     limits = replace(limits or PlanLimits(), distance_guess_m=geometry.distance_m)
-    plan, dec = plan_from_images(
-        K,
-        p[0],
-        p[1],
-        p[2],
-        image_bounds=bounds,
-        limits=limits,
-        policy=policy,
-        optimizer=optimizer,
-        safety_margin=safety_margin,
-        noise_std=noise,
-        pixel_size=1.0,
-    )
+    p = corners.p_px
+    plan, dec = plan_from_images(K, p[0], p[1], p[2], image_bounds=bounds, limits=limits,
+                                 policy=policy, optimizer=optimizer, safety_margin=safety_margin,
+                                 noise_std=corners.noise_px, pixel_size=1.0)  # fmt: skip
     if geometry.warnings:
         plan = replace(plan, warnings=plan.warnings + geometry.warnings)
     return plan, dec, geometry
