@@ -344,21 +344,9 @@ def random_tag_pose(
         If no pose in ``max_tries`` draws sees the whole tag.
     """
     w, h = image_size
-    t = np.linspace(0.0, 1.0, 16, endpoint=False)
-    ring = tag_corners_O(outline_scale * size_m)
-    outline = np.concatenate([ring[i] + t[:, None] * (ring[(i + 1) % 4] - ring[i])
-                              for i in range(4)])
+    outline = _printed_outline(outline_scale * size_m)
     for _ in range(max_tries):
-        d = rng.uniform(*distance_m)
-        cos_t = rng.uniform(np.cos(np.deg2rad(cone_deg)), 1.0)
-        phi = rng.uniform(0.0, 2.0 * np.pi)
-        sin_t = np.sqrt(1.0 - cos_t**2)
-        p_OC = d * np.array([sin_t * np.cos(phi), sin_t * np.sin(phi), -cos_t])
-        z = -p_OC / d  # optical axis towards the tag's centre
-        x = np.cross([0.0, 1.0, 0.0], z)
-        x /= np.linalg.norm(x)
-        R_OC0 = np.column_stack([x, np.cross(z, x), z]) @ rotation_z(
-            np.deg2rad(rng.uniform(-roll_deg, roll_deg)))
+        p_OC, R_OC0 = _random_view_of_centre(rng, distance_m, cone_deg, roll_deg)
         target = np.array([rng.uniform(0.0, w - 1.0), rng.uniform(0.0, h - 1.0)])
         try:
             ray = np.append(distortion.pixels_to_normalized(target, K, coeffs), 1.0)
@@ -366,11 +354,49 @@ def random_tag_pose(
             continue
         R_OC = R_OC0 @ _rotation_taking(ray / np.linalg.norm(ray), np.array([0.0, 0.0, 1.0]))
         X_OC = pose(R_OC, p_OC)
-        uv = project_points(outline, X_OC, K, coeffs)
-        if np.all(np.isfinite(uv)) and np.all(uv >= margin_px) and np.all(
-                uv[:, 0] <= w - 1 - margin_px) and np.all(uv[:, 1] <= h - 1 - margin_px):
+        if _inside_margin(project_points(outline, X_OC, K, coeffs), w, h, margin_px):
             return X_OC
     raise ValueError(f"no pose in {max_tries} draws sees the whole tag")
+
+
+def _printed_outline(edge_m: float) -> np.ndarray:
+    """(64, 3) points along the border of a printed square of edge ``edge_m`` [m] in the
+    tag's frame O, 16 per side from each corner on."""
+    t = np.linspace(0.0, 1.0, 16, endpoint=False)
+    ring = tag_corners_O(edge_m)
+    return np.concatenate([ring[i] + t[:, None] * (ring[(i + 1) % 4] - ring[i]) for i in range(4)])
+
+
+def _random_view_of_centre(
+    rng: np.random.Generator, distance_m: tuple[float, float], cone_deg: float, roll_deg: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(p_OC, R_OC)``: a camera centre [m] drawn on the spherical cap of half-angle
+    ``cone_deg`` about the tag's normal at a distance ``~ U(distance_m)`` from its centre,
+    and an orientation whose optical axis points at the centre, rolled ``~ U(+-roll_deg)``
+    about it (four draws of ``rng``)."""
+    d = rng.uniform(*distance_m)
+    cos_t = rng.uniform(np.cos(np.deg2rad(cone_deg)), 1.0)
+    phi = rng.uniform(0.0, 2.0 * np.pi)
+    sin_t = np.sqrt(1.0 - cos_t**2)
+    p_OC = d * np.array([sin_t * np.cos(phi), sin_t * np.sin(phi), -cos_t])
+    z = -p_OC / d  # optical axis towards the tag's centre
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    R_OC = np.column_stack([x, np.cross(z, x), z]) @ rotation_z(
+        np.deg2rad(rng.uniform(-roll_deg, roll_deg))
+    )
+    return p_OC, R_OC
+
+
+def _inside_margin(uv: np.ndarray, w: int, h: int, margin_px: float) -> bool:
+    """Whether every point ``uv`` (P, 2) [px] is finite and at least ``margin_px`` inside a
+    ``w`` x ``h`` image."""
+    return bool(
+        np.all(np.isfinite(uv))
+        and np.all(uv >= margin_px)
+        and np.all(uv[:, 0] <= w - 1 - margin_px)
+        and np.all(uv[:, 1] <= h - 1 - margin_px)
+    )
 
 
 def random_photo_settings(rng: np.random.Generator, base: PhotoSettings = PhotoSettings()
