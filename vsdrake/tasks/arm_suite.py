@@ -152,32 +152,15 @@ def arm_random_suite(
         For invalid parameters (naming the ``vsdrake tasks arm-random`` option).
     """
     lo, hi = (float(x) for x in target_distance_m)
-    for key, option, need, value, holds in [
-        ("target_distance_m", "--target-distance-min, --target-distance-max",
-         "0 <= min <= max", [lo, hi], 0.0 <= lo <= hi),
-        ("target_azimuth_deg", "--target-azimuth-deg", "in [0, 180]", target_azimuth_deg,
-         0.0 <= target_azimuth_deg <= 180.0),
-        ("side_m", "--side", "> 0", side_m, side_m > 0.0),
-        ("table_z", "--table-z", "finite", table_z, bool(np.isfinite(table_z))),
-    ]:
-        if not holds:
-            raise ValueError(f"arm_random_suite: {key} ({option}): must be {need}, got {value}")
+    _check_table_placement(lo, hi, target_azimuth_deg, side_m, table_z)
     views = random_suite(n, seed, distance_m=distance_m, cone_deg=cone_deg, roll_deg=roll_deg,
                          tilt_deg=tilt_deg, camera=camera, points_O=square_target(side_m))
     rng = np.random.Generator(np.random.PCG64([seed, 18]))
     tasks = []
     for i, t in enumerate(views.tasks):
-        u = rng.random(3)
-        r = lo + (hi - lo) * u[0]
-        azimuth = np.deg2rad(target_azimuth_deg * (2.0 * u[1] - 1.0))
-        yaw = np.pi * (2.0 * u[2] - 1.0)
-        X_WO = se3.pose(se3.rotation_z(yaw) @ se3.rotation_x(np.pi),
-                        [r * np.cos(azimuth), r * np.sin(azimuth), table_z])
-        meta = {**t.meta, "target": {"distance_m": float(r),
-                                     "azimuth_deg": float(np.rad2deg(azimuth)),
-                                     "yaw_deg": float(np.rad2deg(yaw))}}
+        X_WO, target = _table_target(rng, (lo, hi), target_azimuth_deg, table_z)
         tasks.append(Task(f"arm_random_s{seed}_{i:04d}", t.X_OC_initial, t.X_OC_desired,
-                          X_WO=X_WO, meta=meta))
+                          X_WO=X_WO, meta={**t.meta, "target": target}))
     meta = {
         **views.meta,
         "description": "Random arm tasks, the target on the table in front of the base; "
@@ -190,3 +173,60 @@ def arm_random_suite(
     }
     return TaskSuite(views.camera, views.points_O, tuple(tasks), meta=meta,
                      arm=None if arm is None else ArmSpec(arm))
+
+
+def _check_table_placement(
+    lo: float, hi: float, target_azimuth_deg: float, side_m: float, table_z: float
+) -> None:
+    """Refuse a bad target placement of :func:`arm_random_suite`, naming its option."""
+    for key, option, need, value, holds in [
+        ("target_distance_m", "--target-distance-min, --target-distance-max",
+         "0 <= min <= max", [lo, hi], 0.0 <= lo <= hi),
+        ("target_azimuth_deg", "--target-azimuth-deg", "in [0, 180]", target_azimuth_deg,
+         0.0 <= target_azimuth_deg <= 180.0),
+        ("side_m", "--side", "> 0", side_m, side_m > 0.0),
+        ("table_z", "--table-z", "finite", table_z, bool(np.isfinite(table_z))),
+    ]:  # fmt: skip
+        if not holds:
+            raise ValueError(f"arm_random_suite: {key} ({option}): must be {need}, got {value}")
+
+
+def _table_target(
+    rng: np.random.Generator, distance_m: tuple[float, float], azimuth_deg: float, table_z: float
+) -> tuple[np.ndarray, dict]:
+    """One target face up on the table, from three draws of ``rng``.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The targets' stream.
+    distance_m : tuple of float
+        ``(lo, hi)`` the range of the distance from the base's vertical axis [m].
+    azimuth_deg : float
+        The azimuth about ``x_W`` is ``~ U(-azimuth_deg, azimuth_deg)`` [deg].
+    table_z : float
+        The table top's height [m].
+
+    Returns
+    -------
+    X_WO : numpy.ndarray
+        (4, 4) the target pose in the world (``z_O = -z_W``, turned ``~ U(-180, 180)`` deg
+        about the vertical).
+    target : dict
+        The draws: ``distance_m``, ``azimuth_deg``, ``yaw_deg``.
+    """
+    lo, hi = distance_m
+    u = rng.random(3)
+    r = lo + (hi - lo) * u[0]
+    azimuth = np.deg2rad(azimuth_deg * (2.0 * u[1] - 1.0))
+    yaw = np.pi * (2.0 * u[2] - 1.0)
+    X_WO = se3.pose(
+        se3.rotation_z(yaw) @ se3.rotation_x(np.pi),
+        [r * np.cos(azimuth), r * np.sin(azimuth), table_z],
+    )
+    target = {
+        "distance_m": float(r),
+        "azimuth_deg": float(np.rad2deg(azimuth)),
+        "yaw_deg": float(np.rad2deg(yaw)),
+    }
+    return X_WO, target
