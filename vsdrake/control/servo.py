@@ -589,19 +589,11 @@ def servo_step(
     error = x_d - x_now
     if not config.feedforward:
         xd_dot = np.zeros_like(x)
-    beta_cap = np.minimum(1.0, state.time_scale + T / config.beta_ramp_s)
     rest = _rest_frames(config, sigma, state, error, xd_dot, model)
     J = model.interaction(xn_now, Z_now)
     V_fb, V_ff = _feedback_and_feedforward(config, J, error, xd_dot, rest, depths.theta_hat,
                                            V_desired_scaled)
-    box = _visibility_box(model, config, x_now, x_d)  # the points now (a late image predicted)
-    if box is not None:  # slow the reference so that the points keep inside (the barrier)
-        y_fb, y_ff = np.einsum("mrj,mj->mr", J, V_fb), np.einsum("mrj,mj->mr", J, V_ff)
-        beta_cap = np.minimum(beta_cap, bar.largest_safe_scale(y_fb, y_ff, *box))
-    V, beta = bound_twists(V_fb, V_ff, config.max_angular_speed_radps,
-                           config.max_linear_speed_mps, beta_cap, config.slow_reference)
-    if box is not None:
-        V = _keep_inside(J, V, box, config)
+    V, beta = _commanded_twist(model, config, state, J, x_now, x_d, V_fb, V_ff)
     V_next = latency.twist_to_next_image(T, V) if delayed else V  # until the next image
     rho_hat, s_hat = _predicted_features(config, state, depths, x_n, V_next)
     return ServoState(
@@ -617,6 +609,29 @@ def servo_step(
         x_prev=x_n,
         rls_info=np.asarray(depths.rls_info, dtype=float).reshape(M),
     )
+
+
+def _commanded_twist(model, config, state, J, x_now, x_d, V_fb, V_ff):
+    """``(V, beta)``: the twists (M, 6) sent and the reference's time scales (M,), the
+    feedback ``V_fb`` and feedforward ``V_ff`` within the velocity bounds, the reference
+    ramped up from ``state.time_scale`` and slowed so that the points ``x_now`` keep inside
+    the visibility barrier (when it is on)."""
+    beta_cap = np.minimum(1.0, state.time_scale + config.period_s / config.beta_ramp_s)
+    box = _visibility_box(model, config, x_now, x_d)  # the points now (a late image predicted)
+    if box is not None:  # slow the reference so that the points keep inside (the barrier)
+        y_fb, y_ff = np.einsum("mrj,mj->mr", J, V_fb), np.einsum("mrj,mj->mr", J, V_ff)
+        beta_cap = np.minimum(beta_cap, bar.largest_safe_scale(y_fb, y_ff, *box))
+    V, beta = bound_twists(
+        V_fb,
+        V_ff,
+        config.max_angular_speed_radps,
+        config.max_linear_speed_mps,
+        beta_cap,
+        config.slow_reference,
+    )
+    if box is not None:
+        V = _keep_inside(J, V, box, config)
+    return V, beta
 
 
 def _checked_inputs(M, n, features, features_desired, features_desired_dot):
