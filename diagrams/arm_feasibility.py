@@ -595,19 +595,7 @@ def check_arm_task(
         report = check_camera_path(arm, [X_WC_initial, *list(path)[1:]], q0, t)
         reports.append((label, report))
         if report.ok:
-            if goal is not None:
-                _log.info(
-                    "the desired pose is reached along path %s although the IK from "
-                    "its seeds missed it (%s)",
-                    label,
-                    goal,
-                )
-            if failures:
-                _log.info(
-                    "arm path %r chosen: %s",
-                    label,
-                    "; ".join(f"{lab}: {f.message}" for lab, f in failures),
-                )
+            _log_choice(label, goal, failures)
             return ArmTaskCheck(q0, i, label, tuple(reports))
         failures.append((label, report.failure))
     if goal is not None:
@@ -618,6 +606,30 @@ def check_arm_task(
         raise goal
     if not failures:
         return ArmTaskCheck(q0, None, None, ())
+    raise _no_feasible_path(failures)
+
+
+def _log_choice(label, goal: ArmRefusal | None, failures: list) -> None:
+    """Say why the path ``label`` was chosen: it reaches the desired pose the IK missed
+    (``goal``), the candidates before it failed (``failures``: ``[(label, PathFailure)]``)."""
+    if goal is not None:
+        _log.info(
+            "the desired pose is reached along path %s although the IK from "
+            "its seeds missed it (%s)",
+            label,
+            goal,
+        )
+    if failures:
+        _log.info(
+            "arm path %r chosen: %s",
+            label,
+            "; ".join(f"{lab}: {f.message}" for lab, f in failures),
+        )
+
+
+def _no_feasible_path(failures: list) -> ArmRefusal:
+    """The refusal when no candidate path passes (``failures``: ``[(label, PathFailure)]``,
+    at least one): the first failure's kind, every candidate's failing sample and why."""
     first = failures[0][1]
     text = "; ".join(f"path '{lab}': {f.message}" for lab, f in failures)
     what = (
@@ -625,7 +637,7 @@ def check_arm_task(
         if len(failures) > 1
         else "the arm cannot follow the planned path"
     )
-    raise ArmRefusal(
+    return ArmRefusal(
         f"{first.kind.replace('_', ' ')}: {what}: {text}",
         first.kind,
         f"path '{failures[0][0]}'",
