@@ -500,6 +500,40 @@ def _polish(plant, context, camera_frame, X_WC, q, iterations=4) -> np.ndarray:
     return q
 
 
+def _camera_ik_program(plant: MultibodyPlant, camera_frame: Frame, X_WC: np.ndarray):
+    """``(ik, seed_cost)``: Drake ``InverseKinematics`` of the camera frame at ``X_WC``
+    (position and orientation as equality constraints, the joint limits as bounds) and its
+    quadratic cost ``|q - q_target|^2`` (scaled by 1e-3), whose target each solve sets."""
+    world = plant.world_frame()
+    n = plant.num_positions()
+    p_WC = X_WC[:3, 3]
+    ik = InverseKinematics(plant, with_joint_limits=True)
+    ik.AddPositionConstraint(camera_frame, np.zeros(3), world, p_WC, p_WC)
+    ik.AddOrientationConstraint(
+        world, RotationMatrix(X_WC[:3, :3]), camera_frame, RotationMatrix(), 0.0
+    )
+    seed_cost = ik.get_mutable_prog().AddQuadraticErrorCost(1e-3 * np.eye(n), np.zeros(n), ik.q())
+    return ik, seed_cost
+
+
+def _ik_seeds(plant: MultibodyPlant, X_WC: np.ndarray, config: ArmConfig):
+    """``(seeds, num_given)``: the IK's seeds (S, n) [rad] in the order they are tried, the
+    given ones (``config.ik_seeds``, else :func:`_default_seeds`) then
+    ``config.ik_num_random_seeds`` uniform ones within the joint limits and +-pi (seeded by
+    ``config.ik_random_seed``); and how many are given."""
+    n = plant.num_positions()
+    seeds = (config.ik_seeds if config.ik_seeds is not None
+             else _default_seeds(X_WC, config, plant))  # fmt: skip
+    rng = np.random.default_rng(config.ik_random_seed)
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    random_seeds = rng.uniform(
+        np.maximum(lower, -np.pi),
+        np.minimum(upper, np.pi),
+        size=(config.ik_num_random_seeds, n),
+    )
+    return np.vstack([np.atleast_2d(seeds), random_seeds]), len(np.atleast_2d(seeds))
+
+
 def solve_camera_ik(
     plant: MultibodyPlant, camera_frame: Frame, X_WC: np.ndarray, config: ArmConfig
 ) -> np.ndarray:
@@ -533,24 +567,10 @@ def solve_camera_ik(
     X_WC = validate_pose(X_WC, "X_WC_initial")
     world = plant.world_frame()
     n = plant.num_positions()
-    p_WC = X_WC[:3, 3]
-    ik = InverseKinematics(plant, with_joint_limits=True)
-    q = ik.q()
-    ik.AddPositionConstraint(camera_frame, np.zeros(3), world, p_WC, p_WC)
-    ik.AddOrientationConstraint(
-        world, RotationMatrix(X_WC[:3, :3]), camera_frame, RotationMatrix(), 0.0
-    )
-    prog = ik.get_mutable_prog()
-    seed_cost = prog.AddQuadraticErrorCost(1e-3 * np.eye(n), np.zeros(n), q)
-    seeds = (config.ik_seeds if config.ik_seeds is not None
-             else _default_seeds(X_WC, config, plant))
-    rng = np.random.default_rng(config.ik_random_seed)
+    ik, seed_cost = _camera_ik_program(plant, camera_frame, X_WC)
+    q, prog = ik.q(), ik.get_mutable_prog()
+    seeds, num_given = _ik_seeds(plant, X_WC, config)
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
-    random_seeds = rng.uniform(
-        np.maximum(lower, -np.pi),
-        np.minimum(upper, np.pi),
-        size=(config.ik_num_random_seeds, n),
-    )
     context = plant.CreateDefaultContext()
     best = (np.inf, np.inf)
     # a redundant arm has a family of solutions: the cost draws them to the home posture, and
@@ -558,8 +578,7 @@ def solve_camera_ik(
     redundant = n > 6
     home = home_positions(plant, config)
     solved = []
-    num_given = len(np.atleast_2d(seeds))
-    for i, seed in enumerate(np.vstack([np.atleast_2d(seeds), random_seeds])):
+    for i, seed in enumerate(seeds):
         if solved and i >= num_given:
             break
         target = home if redundant else seed
