@@ -119,44 +119,23 @@ def make_arm_camera_plant(
     config = config or ArmConfig()
     control_plant, control_camera = make_control_plant(config)
     q0 = solve_camera_ik(control_plant, control_camera, X_WC_initial, config)
-    limits = arm_limits(control_plant, config)
     n = control_plant.num_positions()
 
     builder = DiagramBuilder()
     plant, scene_graph, model, camera_frame, joint_of = _add_arm_plant(
         builder, control_plant, q0, config)
 
-    diffik = builder.AddNamedSystem(
-        "diffik",
-        CameraTwistToJointCommand(
-            control_plant,
-            control_camera,
-            q0,
-            config.diffik_period,
-            limits.velocity,
-            limits.acceleration,
-            home_positions(control_plant, config),
-            config.joint_centering_gain if n > 6 else 0.0,
-        ),
-    )
+    diffik = _add_diffik(builder, control_plant, control_camera, q0, config)
     _connect_actuation(builder, plant, model, control_plant, diffik, joint_of,
                        config.gravity_compensation)
-
-    pose = builder.AddNamedSystem("camera_pose", CameraPoseFromState(plant, camera_frame))
-    builder.Connect(plant.get_state_output_port(model), pose.get_input_port())
-    split = builder.AddNamedSystem("state_split", Demultiplexer([n] * 2))
-    builder.Connect(plant.get_state_output_port(model), split.get_input_port())
+    pose, split = _add_state_outputs(builder, plant, model, camera_frame, n)
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     if render is not None:
         _add_flange_camera(builder, plant, scene_graph, camera_frame, render)
 
-    builder.ExportInput(diffik.get_input_port(), "V_WC_C")
-    builder.ExportOutput(pose.GetOutputPort("X_WC"), "X_WC")
-    builder.ExportOutput(pose.GetOutputPort("X_WC_vector"), "X_WC_vector")
-    builder.ExportOutput(split.get_output_port(0), "q")
-    builder.ExportOutput(split.get_output_port(1), "v")
+    _export_ports(builder, diffik, pose, split)
     diagram = builder.Build()
     diagram.set_name("arm_camera_plant")
     return diagram
@@ -183,6 +162,47 @@ def _add_arm_plant(builder, control_plant, q0: np.ndarray, config: ArmConfig):
     _filter_all_collisions(plant, scene_graph)
     plant.SetDefaultPositions(model, q0)
     return plant, scene_graph, model, camera_frame, joint_of
+
+
+def _add_diffik(builder, control_plant, control_camera, q0: np.ndarray, config: ArmConfig):
+    """The differential IK ``diffik`` in ``builder``: the camera twist to the joint command,
+    within the arm's velocity and acceleration limits, from ``q0`` (a redundant arm's null
+    space drawn to the home posture)."""
+    limits = arm_limits(control_plant, config)
+    n = control_plant.num_positions()
+    return builder.AddNamedSystem(
+        "diffik",
+        CameraTwistToJointCommand(
+            control_plant,
+            control_camera,
+            q0,
+            config.diffik_period,
+            limits.velocity,
+            limits.acceleration,
+            home_positions(control_plant, config),
+            config.joint_centering_gain if n > 6 else 0.0,
+        ),
+    )
+
+
+def _add_state_outputs(builder, plant, model, camera_frame, n: int):
+    """``(camera_pose, state_split)`` in ``builder``: the camera pose and the ``n`` joint
+    positions and velocities from the arm's state."""
+    pose = builder.AddNamedSystem("camera_pose", CameraPoseFromState(plant, camera_frame))
+    builder.Connect(plant.get_state_output_port(model), pose.get_input_port())
+    split = builder.AddNamedSystem("state_split", Demultiplexer([n] * 2))
+    builder.Connect(plant.get_state_output_port(model), split.get_input_port())
+    return pose, split
+
+
+def _export_ports(builder, diffik, pose, split) -> None:
+    """The diagram's ports: input ``V_WC_C``; outputs ``X_WC``, ``X_WC_vector``, ``q``,
+    ``v`` (after ``color_image``, if the flange camera exported it)."""
+    builder.ExportInput(diffik.get_input_port(), "V_WC_C")
+    builder.ExportOutput(pose.GetOutputPort("X_WC"), "X_WC")
+    builder.ExportOutput(pose.GetOutputPort("X_WC_vector"), "X_WC_vector")
+    builder.ExportOutput(split.get_output_port(0), "q")
+    builder.ExportOutput(split.get_output_port(1), "v")
 
 
 def _add_flange_camera(builder, plant, scene_graph, camera_frame, render) -> None:
