@@ -165,11 +165,26 @@ def arm_path_candidates(
         except ValueError:
             return
     plan, dec = planned
-    yield (
-        PathChoice(f"planned ({plan.variant})", None, policy, plan, dec),
-        *path_samples_O(plan, X_OC_initial, d_i, samples),
-    )
-    margin_units = _plan_margin_units(scenario, safety_margin)
+
+    def with_samples(choice: PathChoice):
+        return (choice, *path_samples_O(choice.plan, X_OC_initial, d_i, samples))
+
+    yield with_samples(PathChoice(f"planned ({plan.variant})", None, policy, plan, dec))
+    for family in _other_families(plan, _plan_margin_units(scenario, safety_margin)):
+        choice = PathChoice(family, (family,), "analytic")
+        choice = _planned_choice(scenario, controller, choice, kw, f"path family {family}")
+        if choice is not None:
+            yield with_samples(choice)
+    if plan.variant != "optimized" and policy != "analytic":
+        choice = PathChoice("optimized", None, "optimized")
+        choice = _planned_choice(scenario, controller, choice, kw, "the optimised path")
+        if choice is not None:
+            yield with_samples(choice)
+
+
+def _other_families(plan: ImagePlan, margin_units: float) -> list[str]:
+    """The analytic path families besides ``plan``'s that are feasible and keep
+    ``margin_units`` (K's units) of image margin, largest image margin first."""
     others = sorted(
         (
             c
@@ -181,25 +196,19 @@ def arm_path_candidates(
         ),
         key=lambda c: -c.image_margin,
     )
-    for c in others:
-        try:
-            alt, alt_dec = plan_scenario(
-                scenario, controller, policy="analytic", families=(c.family,), **kw
-            )
-        except ValueError as err:
-            _log.debug("path family %s cannot be planned: %s", c.family, err)
-            continue
-        yield (
-            PathChoice(c.family, (c.family,), "analytic", alt, alt_dec),
-            *path_samples_O(alt, X_OC_initial, d_i, samples),
-        )
-    if plan.variant != "optimized" and policy != "analytic":
-        try:
-            opt, opt_dec = plan_scenario(scenario, controller, policy="optimized", **kw)
-        except ValueError as err:
-            _log.debug("the optimised path cannot be planned: %s", err)
-            return
-        yield (
-            PathChoice("optimized", None, "optimized", opt, opt_dec),
-            *path_samples_O(opt, X_OC_initial, d_i, samples),
-        )
+    return [c.family for c in others]
+
+
+def _planned_choice(
+    scenario: Scenario, controller: ControllerConfig, choice: PathChoice, kw: dict, what: str
+) -> PathChoice | None:
+    """``choice`` planned from the run's own images with its families and policy (``kw``:
+    the run's duration and safety margin), or None if it cannot be (logged, naming
+    ``what``)."""
+    families = {} if choice.families is None else {"families": choice.families}
+    try:
+        plan, dec = plan_scenario(scenario, controller, policy=choice.policy, **families, **kw)
+    except ValueError as err:
+        _log.debug("%s cannot be planned: %s", what, err)
+        return None
+    return dataclasses.replace(choice, plan=plan, decomposition=dec)
