@@ -634,6 +634,61 @@ def _connect(stack: contextlib.ExitStack, scheduler: str) -> tuple[Executor, int
         raise OSError(err.errno, f"--scheduler {scheduler}: cannot connect: {err}") from None
 
 
+def _checked_outputs(
+    suite: TaskSuite, config: RunConfig, outputs: RunOutputs | None, out: str | os.PathLike
+) -> tuple[RunOutputs, Path]:
+    """``(outputs, out)`` (None: no outputs; ``out`` a Path), refusing before any file is
+    touched outputs the run cannot make and per-task files that clash with the run's."""
+    outputs = outputs or RunOutputs()
+    outputs.check_for(config)
+    out = Path(out)
+    check_task_files(
+        suite.names,
+        config,
+        outputs,
+        {"--out": out, "stream": stream_path(out), "lock": lock_path(stream_path(out))},
+    )
+    return outputs, out
+
+
+def _begin_stream(
+    stack: contextlib.ExitStack,
+    suite: TaskSuite,
+    config: RunConfig,
+    out: Path,
+    outputs: RunOutputs,
+    *,
+    resume: bool,
+    overwrite: bool,
+    on_start: StartCallback | None,
+    on_result: ResultCallback | None,
+):
+    """Lock the stream beside ``out`` (in ``stack``) and begin it: ``out`` removed, the run's
+    header streamed, the results a resume keeps known; ``on_start`` called.
+
+    Returns
+    -------
+    start
+        The stream's start (its resume plan and the tasks' fingerprints).
+    todo : list of int
+        The indices of the tasks to run.
+    sink : _Sink
+        Where their results go.
+    """
+    stream = stack.enter_context(ResultStream(stream_path(out), replace_link=overwrite))
+    start = stream.begin(
+        suite, config, out, resume=resume, overwrite=overwrite, outputs=outputs
+    )  # OUT removed, the run's header streamed
+    plan = start.plan
+    if on_start is not None:
+        on_start(len(suite), plan)
+    todo = [i for i, t in enumerate(suite.tasks) if t.name in plan.rerun]
+    sink = _Sink(
+        stream, dict(plan.reused), start.fingerprints, run_settings(config), len(todo), on_result
+    )
+    return start, todo, sink
+
+
 def _run_jobs(suite, todo, config, fns, sink, *, outputs, executor, scheduler, workers,
               max_in_flight, batch, task_timeout=None) -> None:
     """Cut ``todo`` into jobs and run them on the chosen executor."""
@@ -723,25 +778,15 @@ def run_suite(suite: TaskSuite, config: RunConfig, out: str | os.PathLike, *,
         The stream or ``out`` could not be written (disk full).
     """
     _check_options(workers, max_in_flight, batch)
-    outputs = outputs or RunOutputs()
-    outputs.check_for(config)
+    outputs, out = _checked_outputs(suite, config, outputs, out)
     fns = job_functions(task_fn, batch_fn, outputs)
-    out = Path(out)
-    check_task_files(suite.names, config, outputs, {"--out": out, "stream": stream_path(out),
-                                                    "lock": lock_path(stream_path(out))})
     with contextlib.ExitStack() as stack:
         if scheduler and executor is None:  # connect first: a failure touches no file
             executor, slots = _connect(stack, scheduler)
             max_in_flight = max_in_flight or slots
-        stream = stack.enter_context(ResultStream(stream_path(out), replace_link=overwrite))
-        start = stream.begin(suite, config, out, resume=resume, overwrite=overwrite,
-                             outputs=outputs)  # OUT removed, the run's header streamed
-        plan = start.plan
-        if on_start is not None:
-            on_start(len(suite), plan)
-        todo = [i for i, t in enumerate(suite.tasks) if t.name in plan.rerun]
-        sink = _Sink(stream, dict(plan.reused), start.fingerprints, run_settings(config),
-                     len(todo), on_result)
+        start, todo, sink = _begin_stream(stack, suite, config, out, outputs, resume=resume,
+                                          overwrite=overwrite, on_start=on_start,
+                                          on_result=on_result)
         if todo:
             _run_jobs(suite, todo, config, fns, sink, outputs=outputs, executor=executor,
                       scheduler=scheduler, workers=workers, max_in_flight=max_in_flight,
