@@ -150,7 +150,8 @@ def _add_frame_recorder(builder, camera, plant, reference, config, saving):
     n = camera.GetOutputPort("visible").size()
     recorder = builder.AddNamedSystem("frame_recorder", FrameRecorder(
         n, detector.image_bounds, detector.pixel_size, config.period_s, saving))
-    source = plant if plant.HasOutputPort("color_image") else camera
+    # the camera's own image when it has one: with a lens, the plant's is the wide render
+    source = camera if camera.HasOutputPort("color_image") else plant
     builder.Connect(source.GetOutputPort("color_image"), recorder.GetInputPort("color_image"))
     for port in ("features", "features_exact"):
         builder.Connect(camera.GetOutputPort(port), recorder.GetInputPort(port))
@@ -326,6 +327,8 @@ def _add_loggers(builder, systems, reference, period_s) -> dict[str, VectorLogSi
             log(f"plant_{port.get_name()}", port)
     if camera.HasOutputPort("features_exact"):  # metrics of a detecting camera
         log("camera_features_exact", camera.GetOutputPort("features_exact"))
+        if "undistortion" in systems:  # the raw detections, to compare like with like
+            log("camera_features", camera.GetOutputPort("features"))
     return loggers
 
 
