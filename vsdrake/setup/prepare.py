@@ -11,8 +11,9 @@ Preparing a task, in order:
    ``arm`` section, the ``--arm`` options on top) and, for a task without ``X_WO``, the
    target placed where the arm reaches the camera's poses along the plan of the task's true,
    noise-free images (a set-up decision: ground truth is fine);
-4. with the rendered camera, its spec and factory, and the planning images rendered and
-   detected (teach by showing, :func:`~vsdrake.setup.rendered.render_measurements`);
+4. with the rendered camera, its spec (the disc board fitted to the task's views,
+   :func:`~vsdrake.setup.disc_board.fitted_board`) and factory, and the planning images
+   rendered and detected (teach by showing, :func:`~vsdrake.setup.rendered.render_measurements`);
 5. the plan and the homography decomposition from the scenario's images
    (:func:`~vsdrake.setup.planning.plan_scenario`), or for classical IBVS the decomposition
    only (:func:`~vsdrake.setup.planning.decompose_scenario`). When the images of step 3 are
@@ -42,6 +43,7 @@ from vsdrake.diagrams.rendered_camera import RenderedCameraSpec, rendered_camera
 from vsdrake.diagrams.servo_loops import ServoLoop, build_classical_ibvs, build_planned_ibvs
 from vsdrake.planning.plan import ImagePlan
 from vsdrake.setup.config import RunConfig
+from vsdrake.setup.disc_board import fitted_board
 from vsdrake.setup.planning import decompose_scenario, plan_scenario, planned_path_O
 from vsdrake.setup.rendered import render_measurements
 from vsdrake.setup.settings import (
@@ -248,6 +250,9 @@ def prepare_task(suite: TaskSuite, task: Task | str, config: RunConfig) -> Prepa
     if config.camera == "rendered":
         render = RenderedCameraSpec.from_scenario(scenario, suite.camera_for(task).pixel_size,
                                                   tag=suite.tag)
+        if render.tag is None:  # the disc board printed for the task (a set-up decision)
+            render = replace(render, board=fitted_board(scenario, render.pixel_size,
+                                                         task.auxiliary_offset_C))
         scenario = render_measurements(scenario, render, task.auxiliary_offset_C)
         camera_factory = rendered_camera_factory(render, with_scene=config.plant != "arm")
     if config.method != "planned":
