@@ -70,21 +70,23 @@ def test_disc_image_size_is_the_radius_of_its_area():
 
 
 def test_refused_only_below_the_detectors_minimum_naming_task_and_view():
-    # 3 + 4.5 px: a disc of 4.5 px fits, above the 4 px minimum
+    # 3 + 4.5 px: a disc of 4.5 px fits, above the 3 px minimum
     ok = _fit({"initial": CENTRED, "auxiliary": _frontal(7.5)})
     assert F * ok == pytest.approx(4.5, rel=1e-3)
-    # 3 + 3 px at 1.2 m: discs of 3 px there (3.6 px at 1 m) would be below it
+    # 3 + 2 px at 1.2 m: discs of 2 px there (2.4 px at 1 m) would be below it
     with pytest.raises(db.DiscBoardError) as err:
-        _fit({"initial": CENTRED, "desired": CENTRED, "auxiliary": _frontal(6.0, Z=1.2)})
+        _fit({"initial": CENTRED, "desired": CENTRED, "auxiliary": _frontal(5.0, Z=1.2)})
     msg = str(err.value)
     assert msg.startswith("task 'near': auxiliary view: disc ")
-    assert "3.00 px" in msg and "minimum of 4 px" in msg
+    assert "2.00 px" in msg and "minimum of 3 px" in msg
     assert "whole 3 px inside the auxiliary view" in msg
-    # the same discs are fine for a detector that takes 2.5 px
-    assert F * _fit({"auxiliary": _frontal(6.0)}, min_radius_px=2.5) == pytest.approx(3.0, rel=1e-3)
+    # 2 px discs are fine for a detector that takes 1.5 px
+    two_px = _fit({"auxiliary": _frontal(5.0)}, min_radius_px=1.5)
+    assert F * two_px == pytest.approx(2.0, rel=1e-3)
     # the minimum bites in the view where the discs are smallest, not where they are cut
     with pytest.raises(db.DiscBoardError, match=r"^task 'near': desired view: disc \d would"):
-        _fit({"initial": _frontal(9.0), "desired": CENTRED @ pose(np.eye(3), [0, 0, -1.0])})
+        # 4 px discs at 1 m are 2 px at 2 m
+        _fit({"initial": _frontal(7.0), "desired": CENTRED @ pose(np.eye(3), [0, 0, -1.0])})
 
 
 def test_a_point_within_the_margin_is_refused():

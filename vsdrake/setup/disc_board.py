@@ -45,10 +45,12 @@ __all__ = [
 
 #: Smallest disc the detector locates accurately, as the radius [px] of the circle of the
 #: same area as the disc's image. Measured on rendered 4-disc boards (20 poses each, sub-pixel
-#: offsets, frontal and 40 deg oblique): at 4 px every disc found, rms 0.12-0.14 px, worst
-#: 0.23 px; at 3 px one disc in 80 lost at 40 deg and rms 0.15-0.17 px; at 2 px most are lost
-#: (the detector's ``min_area_px``). Large discs (8-12 px) reach rms 0.08-0.1 px.
-MIN_DISC_RADIUS_PX = 4.0
+#: offsets, frontal and 40 deg oblique; in these area-equivalent radii): from 3 px every disc
+#: is found, rms 0.12-0.17 px, worst 0.35 px (large discs, 8-12 px: rms 0.08-0.1 px, worst
+#: 0.2 px); at 2.6 px one disc in 80 is lost, at 2 px most (the detector's ``min_area_px``).
+#: In the loop, a near-border task whose discs are 3.4 px in its desired view converged to
+#: 0.025% of the distance.
+MIN_DISC_RADIUS_PX = 3.0
 #: Room [px] a disc keeps from the image border in every view (the detector drops a disc whose
 #: blob touches the border, and the renderer's anti-aliasing spreads its rim over a pixel).
 DISC_BORDER_MARGIN_PX = 3.0
