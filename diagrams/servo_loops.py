@@ -189,11 +189,22 @@ def _model(scenarios, decompositions, *, visibility=False) -> ServoModel:
         meas = sc.measurements
         inside = None
         if visibility:
-            r = meas.feature_radius
-            inside = np.asarray(meas.image_bounds, dtype=float) + [[r, -r], [r, -r]]
+            inside = _marker_box(meas)
         models.append(ServoModel.from_views(meas.K, meas.p_initial, dec.solution.n, dec.H,
                                             inside))
     return ServoModel.stack(models)
+
+
+def _marker_box(meas) -> np.ndarray:
+    """(2, 2) the image bounds shrunk by the marker radius, but never past the desired image's
+    points: a goal whose disc is whole may lie closer to the border than the largest disc's
+    radius (discs fitted to a near-border task), and a box without the goal would hold the
+    camera short of it."""
+    b = np.asarray(meas.image_bounds, dtype=float)
+    p = np.asarray(meas.p_desired, dtype=float).reshape(-1, 2)
+    room = min(float(np.min(p - b[:, 0])), float(np.min(b[:, 1] - p)))
+    r = min(float(meas.feature_radius), max(room, 0.0))
+    return b + [[r, -r], [r, -r]]
 
 
 def _pinhole_cameras(scenarios, period_s):

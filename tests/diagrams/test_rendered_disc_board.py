@@ -59,3 +59,20 @@ def test_near_border_task_converges_with_the_fitted_discs(monkeypatch):
     result = run_task(suite, "near_border", config).to_json()
     assert result["status"] == "converged", result.get("message")
     assert not result["left_image"] and result["final_position_error_rel"] < 5e-3
+
+
+def test_the_barrier_box_keeps_a_goal_nearer_the_border_than_the_largest_disc():
+    """random_s33_0018 (tasks random seed 33, 800 x 800): discs fitted to the task, the
+    largest 42.5 px in radius, a desired point nearer the border than that; the box shrunk by
+    the full radius held the camera 5 px short of its goal (not converged, 0.9% off)."""
+    from vsdrake.diagrams.servo_loops import _marker_box
+    from vsdrake.tasks.scenario import Measurements
+
+    bounds = np.array([[0.0, 800.0], [0.0, 800.0]])
+    p_d = np.array([[400.0, 400.0], [775.0, 420.0], [500.0, 300.0], [390.0, 500.0]])
+    meas = Measurements(np.eye(3), p_d, p_d, p_d, bounds, feature_radius=42.5)
+    box = _marker_box(meas)
+    assert np.all(p_d >= box[:, 0]) and np.all(p_d <= box[:, 1])
+    np.testing.assert_allclose(box, [[25.0, 775.0], [25.0, 775.0]])
+    far = Measurements(np.eye(3), p_d, p_d[[0, 0, 2, 3]], p_d, bounds, feature_radius=42.5)
+    np.testing.assert_allclose(_marker_box(far), [[42.5, 757.5], [42.5, 757.5]])
