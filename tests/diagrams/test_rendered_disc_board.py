@@ -66,6 +66,7 @@ def test_the_barrier_box_keeps_a_goal_nearer_the_border_than_the_largest_disc():
     largest 42.5 px in radius, a desired point nearer the border than that; the box shrunk by
     the full radius held the camera 5 px short of its goal (not converged, 0.9% off)."""
     from vsdrake.diagrams.servo_loops import _marker_box
+
     from vsdrake.tasks.scenario import Measurements
 
     bounds = np.array([[0.0, 800.0], [0.0, 800.0]])
