@@ -7,11 +7,18 @@ The paper's two simulations are run once per session, not once per test file tha
 them: :func:`paper_runs` (the Drake closed loop from a distance guess of half the true
 ``d_i``, the plane law: what ``examples/paper_simulations.py`` and the closed-loop tests
 check) and :func:`quick_start` (the README's Quick start ``vsdrake run ...``, as written).
+
+The suite runs on two pytest-xdist workers (``-n 2 --dist loadgroup``: ``.ci/run``, the
+README). :func:`pytest_collection_modifyitems` puts the tests that share a module- or
+session-scoped fixture of ``tests/`` into one ``xdist_group``, so each such fixture is still
+computed once per run, on one worker; every other test goes to whichever worker is free.
 """
 
 from __future__ import annotations
 
 import contextlib
+import inspect
+import os
 import re
 import shlex
 from dataclasses import dataclass
@@ -24,9 +31,66 @@ settings.register_profile("vsdrake", derandomize=True, database=None, print_blob
 settings.load_profile("vsdrake")
 
 ROOT = Path(__file__).resolve().parents[1]
+TESTS = ROOT / "tests"
 PAPER_TASKS = ("paper_sim1", "paper_sim2")
 #: The distance guess of :func:`paper_runs`, as a multiple of each task's true d_i.
 PAPER_GUESS_FACTOR = 0.5
+
+
+def _shared_fixture_keys(item) -> set[str]:
+    """The module- and session-scoped fixtures of ``tests/`` that ``item`` uses, as keys: a
+    module fixture by its test module (it is computed once per module), a session fixture by
+    its name; and the item's own ``xdist_group`` names."""
+    keys = {
+        f"group:{m.args[0] if m.args else m.kwargs.get('name', 'default')}"
+        for m in item.iter_markers("xdist_group")
+    }
+    info = getattr(item, "_fixtureinfo", None)
+    for name in item.fixturenames if info is not None else ():
+        defs = info.name2fixturedefs.get(name)
+        if not defs:
+            continue
+        fixture = defs[-1]
+        source = inspect.getsourcefile(fixture.func) or ""
+        if not Path(source).resolve().is_relative_to(TESTS):
+            continue  # pytest's own (tmp_path_factory, ...): cheap
+        if fixture.scope == "module":
+            keys.add(f"module:{item.nodeid.split('::', 1)[0]}")
+        elif fixture.scope in ("package", "session"):
+            keys.add(f"{fixture.scope}:{name}")
+    return keys
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist: the tests sharing a fixture of :func:`_shared_fixture_keys`
+    (directly or through a chain of them) get one ``xdist_group``, named after the smallest
+    key of the chain (or its explicit group); tests with an explicit group keep it."""
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        return  # a serial run: nothing to group (the controller collects nothing)
+    parent: dict[str, str] = {}
+
+    def find(key: str) -> str:
+        while parent.setdefault(key, key) != key:
+            key = parent[key]
+        return key
+
+    item_keys = [sorted(_shared_fixture_keys(item)) for item in items]
+    for keys in item_keys:
+        for other in keys[1:]:
+            a, b = find(keys[0]), find(other)
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+    names: dict[str, str] = {}
+    for keys in item_keys:
+        for key in keys:
+            root = find(key)
+            if key.startswith("group:") and (root not in names or names[root] > key):
+                names[root] = key  # an explicit group names its chain
+    for item, keys in zip(items, item_keys, strict=True):
+        if keys and not any(k.startswith("group:") for k in keys):
+            root = find(keys[0])
+            name = names.get(root, root).removeprefix("group:")
+            item.add_marker(pytest.mark.xdist_group(name))
 
 
 @dataclass(frozen=True)

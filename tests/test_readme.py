@@ -39,11 +39,12 @@ def test_snippets_run(path, index):
 
 def test_quick_start_test_command_is_what_ci_runs():
     """The Quick start's second command (install the test extras, run the tests) is what
-    ``.ci/run`` does: the same extras and the same pytest command."""
+    ``.ci/run`` does: the same extras and the same pytest command (on two pytest-xdist
+    workers, the test extra's)."""
     commands = _quick_start_commands()
     assert len(commands) == 2
     spec, test = re.fullmatch(
-        r".*pip install -e (\S+) && (python -m pytest -q)", commands[1]
+        r".*pip install -e (\S+) && (python -m pytest -q -n 2 --dist loadgroup)", commands[1]
     ).groups()
     ci = (ROOT / ".ci" / "run").read_text()
     assert re.search(rf"pip install (--quiet )?-e {re.escape(spec)}$", ci, re.M), spec

@@ -14,7 +14,21 @@ import numpy as np
 import pytest
 from pydrake.lcm import DrakeLcm
 
-URL = "udpm://239.255.76.67:7667?ttl=0"
+#: Real-time processes with watchdogs of a few camera periods: one pair at a time, on one
+#: pytest-xdist worker (-n 2 --dist loadgroup), the other worker's tests beside them.
+pytestmark = pytest.mark.xdist_group("lcm_udp_processes")
+
+
+def _lcm_url() -> str:
+    """Drake's default LCM URL (``vsdrake.app.serve.DEFAULT_LCM_URL``) with a port of this
+    pytest-xdist worker's own (7668 + N for worker ``gwN``; 7667 run serially): two workers'
+    processes never share a socket. (Each test's channels have their own prefix too.)"""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    port = 7668 + int(worker[2:]) if worker.startswith("gw") else 7667
+    return f"udpm://239.255.76.67:{port}?ttl=0"
+
+
+URL = _lcm_url()
 #: Every process of these tests ends within this (a loaded machine: generous) [s].
 BOUND_S = 240.0
 
