@@ -64,9 +64,12 @@ def _shared_fixture_keys(item) -> set[str]:
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist: the tests sharing a fixture of :func:`_shared_fixture_keys`
     (directly or through a chain of them) get one ``xdist_group``, named after the smallest
-    key of the chain (or its explicit group); tests with an explicit group keep it."""
+    key of the chain (or its explicit group); tests with an explicit group keep it. Tests
+    marked ``slow`` are handed out first (after the groups, which xdist hands out first), so
+    that no worker is left with a long test at the end while the other one waits."""
     if "PYTEST_XDIST_WORKER" not in os.environ:
         return  # a serial run: nothing to group (the controller collects nothing)
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable
     parent: dict[str, str] = {}
 
     def find(key: str) -> str:

@@ -39,6 +39,7 @@ def _require_docs_toolchain():
         pytest.skip(message)
 
 
+@pytest.mark.slow  # about a minute: started first on a pytest-xdist worker
 def test_site_builds_with_warnings_as_errors(tmp_path):
     """``python -m sphinx -W -b html docs <out>``: the documented build command, fresh."""
     _require_docs_toolchain()
