@@ -4,6 +4,8 @@ before refusing."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from vsdrake.diagrams.arm_feasibility import (
@@ -139,21 +141,30 @@ def _suite_with(name, X_OC_initial, X_OC_desired, X_WO, points_O=None):
     )
 
 
-def test_run_refuses_an_unreachable_goal_before_moving():
+def test_run_refuses_an_unreachable_goal_before_moving(monkeypatch):
     """The goal 0.9 m above the target (1.1 m from the base) is out of reach, the start is
     not: before, the run simulated the plan and ended not_converged, the arm stuck."""
+    import vsdrake.app.run as run
+
     task = SUITE.task("arm_z_translation")
     X_d = np.array(task.X_OC_initial)
     X_d[2, 3] = -0.9  # camera 0.9 m from the target along its normal
     suite = _suite_with("far_goal", task.X_OC_initial, X_d, ARM_TARGET_X_WO)
+    simulated, simulate = [], run._simulated
+    monkeypatch.setattr(run, "_simulated", lambda *a: simulated.append(a) or simulate(*a))
+    cpu_s = time.process_time()
     r = run_task(suite, "far_goal", RunConfig(plant="arm")).to_json()
+    cpu_s = time.process_time() - cpu_s
     assert r["status"] == "error" and not r["converged"]
     assert r["message"].startswith(
         "ArmRefusal: task 'far_goal': refused before moving: reach: "
         "the arm cannot reach the desired camera pose"
     )
     assert r["refusal"]["kind"] == "reach" and r["refusal"]["where"] == "desired camera pose"
-    assert r["wall_time_s"] < 30.0  # nothing was simulated
+    assert simulated == []  # nothing was simulated
+    # ... and the refusal is quick. CPU time, not r["wall_time_s"]: the wall time of a loaded
+    # machine (two pytest-xdist workers, other jobs) reached 35 s for the same work
+    assert cpu_s < 30.0
 
 
 def test_set_up_refuses_a_goal_that_drives_the_arm_into_the_table():
