@@ -167,7 +167,7 @@ NUMERIC_OPTIONS: dict[str, Bound] = {
     "--pixel-size": POSITIVE,  # checked against the image by CameraModel (1 to 1e5 pixels)
     "--camera-noise-px": Bound(lo=0.0, hi=MAX_NOISE_PX),
     "--focal-px": Bound(lo=1.0, hi=1e6),  # [px] checked against the image by CameraModel
-    "--distortion": FINITE,  # plumb_bob coefficients: CameraModel refuses a folding lens
+    "--distortion": Bound(lo=-1000.0, hi=1000.0),  # plumb_bob; CameraModel refuses a fold
     # tasks arm-random (the ranges of vsdrake.tasks.arm_suite.arm_random_suite)
     "--target-distance-min": Bound(lo=0.0, hi=10.0),  # [m] from the base axis
     "--target-distance-max": Bound(lo=0.0, hi=10.0),
