@@ -103,6 +103,16 @@ class Scenario:
         return self.measurements.raw_image_bounds
 
 
+def _seen(p, K_true, lens, K_hat, lens_hat, noisy):
+    """Pinhole image points as the estimation side has them: through the true lens, the
+    sensor's noise added (``noisy``), undistorted with the believed calibration (no lens:
+    only the noise)."""
+    if lens is None:
+        return noisy(p)
+    raw = noisy(distortion.distort_pixels(p, K_true, lens))
+    return distortion.undistort_pixels(raw, K_hat, lens_hat)
+
+
 def scenario_from_task(
     suite: TaskSuite,
     task: Task,
@@ -170,10 +180,8 @@ def scenario_from_task(
     sensor_bounds = np.asarray(camera.image_bounds, dtype=float)
 
     def still(p, std):  # the draws in view order: initial, desired (if noisy), auxiliary
-        if lens is not None:
-            p = distortion.distort_pixels(p, K_true, lens)
-        p = p + rng.normal(0.0, std, p.shape) if std > 0.0 else p
-        return p if lens is None else distortion.undistort_pixels(p, K_hat, lens_hat)
+        return _seen(p, K_true, lens, K_hat, lens_hat, lambda q: (
+            q + rng.normal(0.0, std, q.shape) if std > 0.0 else q))
 
     p_initial = still(views.initial, still_std)
     p_desired = still(views.desired, 0.0 if desired_image == "exact" else still_std)
