@@ -21,8 +21,8 @@ import os
 import re
 from pathlib import Path
 
-__all__ = ["FILE_NAME_MAX_LENGTH", "NAME_MAX_LENGTH", "NAME_PATTERN", "NAME_SUFFIX_ROOM",
-           "check_name", "check_task_name", "file_in", "number_label"]
+__all__ = ["FIGURE_FORMATS", "FILE_NAME_MAX_LENGTH", "NAME_MAX_LENGTH", "NAME_PATTERN",
+           "NAME_SUFFIX_ROOM", "check_name", "check_task_name", "file_in", "number_label"]
 
 #: Longest task name.
 NAME_MAX_LENGTH = 128
@@ -31,6 +31,8 @@ NAME_MAX_LENGTH = 128
 NAME_SUFFIX_ROOM = 64
 #: Longest file name (name and suffix): the 255-byte limit of ext4, APFS, NTFS (ASCII names).
 FILE_NAME_MAX_LENGTH = 255
+#: The figure file formats (``--figure-format``): raster PNG, vector PDF and SVG.
+FIGURE_FORMATS = ("png", "pdf", "svg")
 #: Allowed names (a regular expression matched against the whole name).
 NAME_PATTERN = r"[A-Za-z0-9_][A-Za-z0-9_.\-]*"
 _NAME = re.compile(NAME_PATTERN)

@@ -9,6 +9,7 @@ import numpy as np
 
 from vsdrake.app.options import EXIT_OK, OptionError
 from vsdrake.app.paths import OutputPathError, check_output_dir, check_output_file
+from vsdrake.filenames import FIGURE_FORMATS
 
 __all__ = ["add_tasks_parser", "add_report_parser", "add_bench_parser",
            "add_figure_format_argument", "cmd_tasks", "cmd_report", "cmd_bench"]
@@ -23,8 +24,6 @@ def add_figure_format_argument(p: argparse.ArgumentParser) -> None:
         The parser of ``run`` (``--plots``), ``plan`` (``--figures``), ``report`` or
         ``sweep``.
     """
-    from vsdrake.plots.style import FIGURE_FORMATS
-
     p.add_argument("--figure-format", choices=FIGURE_FORMATS, default=FIGURE_FORMATS[0],
                    help="file format of the figures: png (raster) or pdf/svg (vector)")
 

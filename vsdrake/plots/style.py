@@ -21,7 +21,7 @@ from pathlib import Path
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from vsdrake.filenames import file_in
+from vsdrake.filenames import FIGURE_FORMATS, file_in
 
 __all__ = [
     "DPI",
@@ -36,8 +36,6 @@ __all__ = [
 
 #: Raster resolution of PNG figures [dots per inch].
 DPI = 110
-#: The figure file formats (``--figure-format``): raster PNG, vector PDF and SVG.
-FIGURE_FORMATS = ("png", "pdf", "svg")
 
 
 def check_figure_format(figure_format: str) -> str:

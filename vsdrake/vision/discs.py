@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 __all__ = [
     "DISC_COLOURS",
@@ -241,6 +240,8 @@ def _find_blobs(img, E_hat, E_norm, params: DetectionParams):
 
     1. coloured blobs on a 2x-subsampled image (4x fewer pixels; a disc too small to show
     there is below min_area_px anyway), 2. each blob at full resolution in its box."""
+    from scipy import ndimage  # deferred: a 1-2 s import that only image detection needs
+
     H, W = img.shape[:2]
     labels, _ = ndimage.label(_candidates(img[::2, ::2], params))
     blobs: list[list[tuple]] = [[] for _ in range(len(E_hat))]
@@ -274,6 +275,8 @@ def _find_blobs(img, E_hat, E_norm, params: DetectionParams):
 def _full_resolution_blob(img, labels, k, sl, params: DetectionParams):
     """``(ys, xs, mask)``: the box (slices) of blob ``k`` of the subsampled ``labels`` in the
     full image, grown by 2 px, and the full-resolution candidate pixels connected to it."""
+    from scipy import ndimage  # deferred (see _find_blobs)
+
     H, W = img.shape[:2]
     ys = slice(max(2 * sl[0].start - 2, 0), min(2 * sl[0].stop + 2, H))
     xs = slice(max(2 * sl[1].start - 2, 0), min(2 * sl[1].stop + 2, W))

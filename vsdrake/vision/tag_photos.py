@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import ndimage
 
 from vsdrake.geometry import distortion
 from vsdrake.geometry.se3 import invert_pose, pose, rotation_from_axis_angle, rotation_z
@@ -271,6 +270,8 @@ def _expose(refl: np.ndarray, bg_frac: np.ndarray, s: PhotoSettings,
         jj, ii = np.meshgrid((np.arange(w) - 0.5 * w) / w, (np.arange(h) - 0.5 * h) / h)
         dn = dn * (1.0 + s.shading * (np.cos(ang) * jj + np.sin(ang) * ii))
     if s.blur_px > 0.0:
+        from scipy import ndimage  # deferred: a 1-2 s import that only blurred photos need
+
         dn = ndimage.gaussian_filter(dn, s.blur_px, mode="nearest")
     if s.noise_dn > 0.0:
         dn = dn + rng.normal(0.0, s.noise_dn, dn.shape)
