@@ -3,6 +3,8 @@ exit code 2, the arm in the run's settings and fingerprints) and ``vsdrake tasks
 
 from __future__ import annotations
 
+from vsdrake.diagrams.arm_model import arm_config_from_spec
+
 from tests.support.arms import URDF
 from vsdrake.app.cli import main
 from vsdrake.tasks import load_tasks, save_tasks
@@ -91,3 +93,36 @@ def test_tasks_arm_random_writes_the_file(tmp_path, capsys):
         == 2
     )
     assert "--target-distance-min" in capsys.readouterr().err
+
+
+def test_tasks_arm_random_reachable_keeps_the_reachable_tasks_in_order(tmp_path, capsys):
+    """``--reachable``: the first N tasks of the seed's sequence that the arm reaches, with
+    their names; every one passes the run's reach check and every one left out fails it."""
+    from vsdrake.diagrams.arm_feasibility import ArmModel
+
+    from vsdrake.setup.arm import reaches_views
+
+    wide = ["--seed", "7", "--target-azimuth-deg", "180", "--target-distance-max", "0.8"]
+    out = tmp_path / "reach.json"
+    assert main(["tasks", "arm-random", "--n", "4", *wide, "--reachable", "--out", str(out)]) == 0
+    drawn = int(capsys.readouterr().out.split("of ")[-1].split()[0])
+    kept = load_tasks(out)
+    every = arm_random_suite(drawn, 7, target_azimuth_deg=180.0, target_distance_m=(0.3, 0.8))
+    model = ArmModel(arm_config_from_spec(None))
+    reached = [t for t in every.tasks if reaches_views(model, t)]
+    assert drawn > 4  # seed 7 draws unreachable tasks (0, 1 and 3 among the first four)
+    assert kept.tasks == tuple(reached) and kept.meta["reachable"] and kept.meta["drawn"] == drawn
+    assert kept.tasks[-1] == every.tasks[-1]  # stops at the N-th reachable task
+
+
+def test_tasks_arm_random_reachable_refuses_an_unreachable_placement(tmp_path, capsys,
+                                                                    monkeypatch):
+    import vsdrake.setup.arm as setup_arm
+
+    monkeypatch.setattr(setup_arm, "MAX_DRAWS_PER_TASK", 2)
+    out = tmp_path / "far.json"
+    far = ["--target-distance-min", "3", "--target-distance-max", "3.5"]
+    assert main(["tasks", "arm-random", "--n", "1", *far, "--reachable", "--out", str(out)]) == 2
+    assert "--reachable: only 0 of 2 drawn tasks are within the arm's reach" in (
+        capsys.readouterr().err)
+    assert not out.exists()

@@ -139,6 +139,8 @@ def cmd_arm_random(args) -> int:
     from vsdrake.tasks.arm_suite import arm_random_suite
 
     check_output_file(args.out, "--out")
+    if args.reachable:
+        from vsdrake.setup.arm import reachable_arm_random_suite as arm_random_suite
     if args.arm is not None and args.arm.lower().endswith(".urdf"):
         raise ValueError(
             "--arm: tasks arm-random takes a shipped arm's name (arm6, panda); "
@@ -161,7 +163,8 @@ def cmd_arm_random(args) -> int:
         path = save_tasks(suite, args.out)
     except OSError as err:
         raise OutputPathError(f"--out {args.out}: cannot write: {err.strerror or err}") from None
-    print(f"wrote {len(suite)} task(s) to {path}")
+    drawn = f" (the reachable ones of {suite.meta['drawn']} drawn)" if args.reachable else ""
+    print(f"wrote {len(suite)} task(s) to {path}{drawn}")
     return 0
 
 
@@ -218,4 +221,11 @@ def add_arm_random_parser(kinds) -> None:
         help="largest angle of the target centroid off the optical axis [deg]",
     )
     a.add_argument("--side", type=float, default=0.06, help="target square side [m]")
+    a.add_argument(
+        "--reachable",
+        action="store_true",
+        help="keep only tasks whose initial and desired camera poses the arm reaches (its "
+        "inverse kinematics, the run's first check): the first N such tasks of the seed's "
+        "sequence, with their names (default: every task drawn; the run refuses the others)",
+    )
     a.set_defaults(func=cmd_arm_random)

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from vsdrake.control.servo import ControllerConfig
+from vsdrake.diagrams.arm_feasibility import ArmModel, ArmRefusal, check_camera_pose
 from vsdrake.diagrams.arm_model import ArmConfig, arm_config_from_spec
 from vsdrake.diagrams.arm_plant import ArmTaskSetup, arm_task_setup
 from vsdrake.planning.plan import ImagePlan
@@ -24,10 +25,15 @@ from vsdrake.setup.arm_paths import arm_path_candidates
 from vsdrake.setup.config import RunConfig
 from vsdrake.sim.metrics import plane_distance
 from vsdrake.tasks import Task, TaskSuite
+from vsdrake.tasks.arm_spec import ArmSpec
+from vsdrake.tasks.arm_suite import arm_random_suite
 from vsdrake.tasks.scenario import Scenario
 from vsdrake.vision.decomposition import HomographyDecomposition
 
-__all__ = ["arm_config_for", "check_arm_paths"]
+__all__ = ["arm_config_for", "check_arm_paths", "reaches_views", "reachable_arm_random_suite"]
+
+#: Candidates drawn per task asked for, at most, by :func:`reachable_arm_random_suite`.
+MAX_DRAWS_PER_TASK = 50
 
 #: ``(plan, decomposition)`` of a planned task.
 _Plan = tuple[ImagePlan, HomographyDecomposition]
@@ -120,3 +126,81 @@ def check_arm_paths(
         )
     placed = replace(task, X_WO=scenario.X_WO)
     return arm_task_setup(placed, arm, points_O=suite.points_O, candidates=candidates)
+
+
+def reaches_views(model: ArmModel, task: Task) -> bool:
+    """Whether the arm reaches both camera poses of a placed task (the run's first check).
+
+    Parameters
+    ----------
+    model : ArmModel
+        The arm (no scene needed: the inverse kinematics only).
+    task : Task
+        A task with its ``X_WO``.
+
+    Returns
+    -------
+    bool
+        True if :func:`~vsdrake.diagrams.arm_feasibility.check_camera_pose` finds joint
+        positions for ``X_WO X_OC_initial`` and for ``X_WO X_OC_desired``.
+    """
+    try:
+        for X_OC in (task.X_OC_initial, task.X_OC_desired):
+            check_camera_pose(model, task.X_WO @ X_OC)
+    except ArmRefusal:
+        return False
+    return True
+
+
+def reachable_arm_random_suite(n: int, seed: int, *, arm: str | None = None,
+                               **options) -> TaskSuite:
+    """``n`` random arm tasks whose two camera poses the arm reaches (``tasks arm-random
+    --reachable``).
+
+    The tasks of :func:`~vsdrake.tasks.arm_suite.arm_random_suite` with the same seed and
+    options are drawn in order (its task ``i`` does not depend on how many are drawn) and
+    those the arm does not reach (:func:`reaches_views`) are left out: the result is the
+    first ``n`` reachable tasks of that sequence, with their names. The path between the poses
+    is checked by the run, as for any task.
+
+    Parameters
+    ----------
+    n : int
+        Tasks to keep.
+    seed : int
+        The seed of ``arm_random_suite``.
+    arm : str or None
+        A shipped arm's name (None: arm6); also the file's ``arm`` section.
+    **options
+        The other keyword arguments of ``arm_random_suite``.
+
+    Returns
+    -------
+    TaskSuite
+        Its ``meta`` says ``reachable: true`` and how many tasks were drawn (``drawn``).
+
+    Raises
+    ------
+    ValueError
+        Fewer than ``n`` reachable among ``MAX_DRAWS_PER_TASK * n`` drawn (naming
+        ``--reachable``).
+    """
+    model = ArmModel(arm_config_from_spec(None if arm is None else ArmSpec(arm)))
+    limit = MAX_DRAWS_PER_TASK * max(1, n)
+    kept: list[Task] = []
+    checked = 0
+    suite = arm_random_suite(min(limit, 2 * n), seed, arm=arm, **options)
+    while len(kept) < n:
+        if checked == len(suite.tasks):
+            if checked >= limit:
+                raise ValueError(
+                    f"--reachable: only {len(kept)} of {checked} drawn tasks are within the "
+                    f"arm's reach; bring the targets and views closer to the base, or lower --n"
+                )
+            suite = arm_random_suite(min(limit, 2 * checked), seed, arm=arm, **options)
+        task = suite.tasks[checked]
+        checked += 1
+        if reaches_views(model, task):
+            kept.append(task)
+    meta = {**suite.meta, "n": n, "reachable": True, "drawn": checked}
+    return TaskSuite(suite.camera, suite.points_O, tuple(kept), meta=meta, arm=suite.arm)
