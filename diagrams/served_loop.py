@@ -161,17 +161,8 @@ def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np
     meas, T = measurements, config.period_s
     planner, reference = _reference(builder, plan, meas, config)
     features, visible, detector = camera_outputs(builder, station, meas, points_O, T)
-    if meas.distortion is not None:  # the station sends what its lens images: undistort
-        undo = builder.AddNamedSystem("undistortion", FeatureUndistortion(
-            meas.K, meas.distortion, len(points_O)))
-        builder.Connect(features, undo.GetInputPort("features"))
-        features = undo.GetOutputPort("features")
-    inside = None
-    if plan is not None:  # the planned loop's barrier keeps whole markers in the image
-        r = meas.feature_radius
-        inside = np.asarray(meas.image_bounds, dtype=float) + [[r, -r], [r, -r]]
-    model = ServoModel.from_views(meas.K, meas.p_initial, decomposition.solution.n,
-                                  decomposition.H, inside)
+    features = _undistorted_features(builder, features, meas, len(points_O))
+    model = _servo_model(meas, plan, decomposition)
     aged = station.HasOutputPort("image_age")
     history = int(np.ceil(HISTORY_S / T)) + 2 if aged else 0
     controller = builder.AddNamedSystem("controller",
@@ -180,20 +171,64 @@ def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np
         np.array([1.0 / min(meas.K[0, 0], meas.K[1, 1])]), model.num_points, T))
     systems = {"station": station, "reference": planner, "controller": controller,
                "termination": termination, "detector": detector}
+    _connect_controller(builder, systems, features, visible, reference)
+    active = _gate(builder, systems, termination.GetOutputPort("active"), config,
+                   watchdog_frames)
+    systems["status"] = _add_status(builder, systems, reference, active, meas, T, task_index,
+                                    lcm, channels or Channels())
+    diagram = builder.Build()
+    diagram.set_name("served_ibvs")
+    return ServedLoop(diagram, T, {k: v for k, v in systems.items() if v is not None})
+
+
+def _undistorted_features(builder, features, meas, n):
+    """The features port undistorted with the believed lens (the station sends what its
+    lens images), or ``features`` itself for a pinhole camera."""
+    if meas.distortion is None:
+        return features
+    undo = builder.AddNamedSystem("undistortion", FeatureUndistortion(
+        meas.K, meas.distortion, n))
+    builder.Connect(features, undo.GetInputPort("features"))
+    return undo.GetOutputPort("features")
+
+
+def _servo_model(meas, plan, decomposition) -> ServoModel:
+    """The controller's model from the initial view and the decomposition; a planned loop's
+    barrier keeps whole markers (``meas.feature_radius``) in the image."""
+    inside = None
+    if plan is not None:
+        r = meas.feature_radius
+        inside = np.asarray(meas.image_bounds, dtype=float) + [[r, -r], [r, -r]]
+    return ServoModel.from_views(meas.K, meas.p_initial, decomposition.solution.n,
+                                 decomposition.H, inside)
+
+
+def _connect_controller(builder, systems, features, visible, reference):
+    """Wire the controller to the camera, the reference and the station, and the termination
+    to the controller's estimates, the camera's visibility and the plan's phase."""
+    station, controller = systems["station"], systems["controller"]
+    termination = systems["termination"]
     builder.Connect(features, controller.GetInputPort("features"))
     builder.Connect(controller.GetOutputPort("V_WC_C"), station.GetInputPort("V_WC_C"))
     for name in ("features_desired", "features_desired_dot"):
         builder.Connect(reference[name], controller.GetInputPort(name))
-    if aged:
+    if station.HasOutputPort("image_age"):
         builder.Connect(station.GetOutputPort("image_age"), controller.GetInputPort("image_age"))
     builder.Connect(controller.GetOutputPort("depth_estimate"), termination.GetInputPort("depth"))
     builder.Connect(visible, termination.GetInputPort("visible"))
     builder.Connect(controller.GetOutputPort("feature_error"),
                     termination.GetInputPort("feature_error"))
     builder.Connect(reference["plan_phase"], termination.GetInputPort("plan_phase"))
-    active = termination.GetOutputPort("active")
+
+
+def _gate(builder, systems, active, config, watchdog_frames):
+    """Gate the controller and the planner with the termination's ``active`` (through an
+    :class:`ImageWatchdog` when the station stamps its images: added to ``systems``); the
+    planner follows the controller's time scale. Returns the ``active`` port in use."""
+    station, controller, planner = systems["station"], systems["controller"], systems["reference"]
     if station.HasOutputPort("capture_time"):
-        watchdog = builder.AddNamedSystem("watchdog", ImageWatchdog(T, watchdog_frames))
+        watchdog = builder.AddNamedSystem("watchdog", ImageWatchdog(config.period_s,
+                                                                    watchdog_frames))
         builder.Connect(station.GetOutputPort("capture_time"),
                         watchdog.GetInputPort("capture_time"))
         builder.Connect(active, watchdog.GetInputPort("active"))
@@ -205,11 +240,7 @@ def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np
         if config.noise_std > 0.0:
             builder.Connect(planner.GetOutputPort("V_desired_scaled"),
                             controller.GetInputPort("V_desired_scaled"))
-    systems["status"] = _add_status(builder, systems, reference, active, meas, T, task_index,
-                                    lcm, channels or Channels())
-    diagram = builder.Build()
-    diagram.set_name("served_ibvs")
-    return ServedLoop(diagram, T, {k: v for k, v in systems.items() if v is not None})
+    return active
 
 
 def _add_status(builder, systems, reference, active, meas, T, task_index, lcm, channels):

@@ -210,40 +210,53 @@ def fitted_disc_radius_m(
     )
 
     def worst(r):
-        """(clearance - margin [px], view, disc) of the disc nearest the border at radius r."""
-        out = []
-        for name, X_OC in views_OC.items():
-            gap = _clearance_px(
-                disc_rim_pixels(K, invert_pose(X_OC), P, r, distortion), image_bounds, pixel_size
-            ) - float(margin_px)
-            out.append((float(gap.min()), name, int(np.argmin(gap))))
-        return min(out)
+        return _worst_clearance(K, image_bounds, pixel_size, P, views_OC, r, distortion, margin_px)
 
-    radius = cap
-    if worst(cap)[0] < 0.0:
-        lo, hi = 0.0, cap
-        if worst(0.0)[0] < 0.0:
-            _, view, disc = worst(0.0)
-            raise DiscBoardError(
-                f"task {task!r}: {view} view: target point {disc} is within {margin_px:g} px "
-                "of the image border (or outside it), so no disc on it can be seen whole"
-            )
-        while hi - lo > 1e-4 * cap:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if worst(mid)[0] >= 0.0 else (lo, mid)
-        radius = lo
-        _check_size(
-            K,
-            pixel_size,
-            P,
-            views_OC,
-            radius,
-            distortion,
-            min_radius_px,
-            task,
-            (margin_px, *worst(hi)[1:]),
-        )
+    if worst(cap)[0] >= 0.0:
+        return float(cap)
+    radius, hi = _bisect_whole_radius(worst, cap, margin_px, task)
+    _check_size(
+        K,
+        pixel_size,
+        P,
+        views_OC,
+        radius,
+        distortion,
+        min_radius_px,
+        task,
+        (margin_px, *worst(hi)[1:]),
+    )
     return float(radius)
+
+
+def _worst_clearance(K, image_bounds, pixel_size, P, views_OC, radius, distortion, margin_px):
+    """``(clearance - margin [px], view, disc)`` of the disc nearest the border, over the
+    views, when the discs have ``radius`` [m]."""
+    out = []
+    for name, X_OC in views_OC.items():
+        gap = _clearance_px(
+            disc_rim_pixels(K, invert_pose(X_OC), P, radius, distortion), image_bounds, pixel_size
+        ) - float(margin_px)
+        out.append((float(gap.min()), name, int(np.argmin(gap))))
+    return min(out)
+
+
+def _bisect_whole_radius(worst, cap, margin_px, task) -> tuple[float, float]:
+    """``(lo, hi)`` [m]: discs of radius ``lo`` are whole in every view, of ``hi`` not, and
+    ``hi - lo <= 1e-4 cap`` (``worst``: :func:`_worst_clearance` of a radius; the discs of
+    ``cap`` are not whole). Raises :class:`DiscBoardError` if no disc is (a point within
+    ``margin_px`` of the border)."""
+    lo, hi = 0.0, cap
+    if worst(0.0)[0] < 0.0:
+        _, view, disc = worst(0.0)
+        raise DiscBoardError(
+            f"task {task!r}: {view} view: target point {disc} is within {margin_px:g} px "
+            "of the image border (or outside it), so no disc on it can be seen whole"
+        )
+    while hi - lo > 1e-4 * cap:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if worst(mid)[0] >= 0.0 else (lo, mid)
+    return lo, hi
 
 
 def _check_size(K, pixel_size, P, views_OC, radius, distortion, min_radius_px, task, limit) -> None:

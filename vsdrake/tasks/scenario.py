@@ -16,7 +16,7 @@ from vsdrake.geometry.projection import validate_intrinsics
 from vsdrake.geometry.se3 import invert_pose
 from vsdrake.tasks.model import Task, TaskSuite, synthesize_views
 
-__all__ = ["Measurements", "Scenario", "scenario_from_task"]
+__all__ = ["Measurements", "Scenario", "scenario_from_task", "seen_image"]
 
 
 @dataclass(frozen=True)
@@ -103,10 +103,30 @@ class Scenario:
         return self.measurements.raw_image_bounds
 
 
-def _seen(p, K_true, lens, K_hat, lens_hat, noisy):
+def seen_image(p, K_true, lens, K_hat, lens_hat, noisy) -> np.ndarray:
     """Pinhole image points as the estimation side has them: through the true lens, the
-    sensor's noise added (``noisy``), undistorted with the believed calibration (no lens:
-    only the noise)."""
+    sensor's noise added, undistorted with the believed calibration (no lens: only the noise).
+
+    Parameters
+    ----------
+    p : numpy.ndarray, shape (N, 2)
+        The true camera's pinhole image (image units of ``K_true``).
+    K_true : numpy.ndarray, shape (3, 3)
+        The true intrinsics (the lens's distortion is applied with them).
+    lens : array_like, shape (5,) or None
+        The true lens ``[k1, k2, p1, p2, k3]`` (None: a pinhole camera).
+    K_hat : numpy.ndarray, shape (3, 3)
+        The believed intrinsics (the undistortion uses them; unused without a lens).
+    lens_hat : array_like, shape (5,) or None
+        The believed lens (unused without a lens).
+    noisy : callable
+        ``noisy(q) -> q'``: the sensor's noise added to raw image points (N, 2).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 2)
+        The image points in the believed undistorted coordinates (image units).
+    """
     if lens is None:
         return noisy(p)
     raw = noisy(distortion.distort_pixels(p, K_true, lens))
@@ -162,10 +182,7 @@ def scenario_from_task(
     ValueError
         Invalid ``desired_image`` or ``still_frames``, or a point behind a camera.
     """
-    if desired_image not in ("exact", "measured"):
-        raise ValueError(f"desired_image must be 'exact' or 'measured', got {desired_image!r}")
-    if not (isinstance(still_frames, int | np.integer) and still_frames >= 1):
-        raise ValueError(f"still_frames must be an integer >= 1, got {still_frames!r}")
+    _check_image_options(desired_image, still_frames)
     still_std = float(noise_std) / float(np.sqrt(still_frames))
     camera = suite.camera_for(task)
     K_true = validate_intrinsics(camera.K)
@@ -177,21 +194,8 @@ def scenario_from_task(
     rng = np.random.default_rng([int(seed), 7919])
     lens = camera.distortion
     lens_hat = lens if distortion_believed is None or lens is None else distortion_believed
-    sensor_bounds = np.asarray(camera.image_bounds, dtype=float)
-
-    def still(p, std):  # the draws in view order: initial, desired (if noisy), auxiliary
-        return _seen(p, K_true, lens, K_hat, lens_hat, lambda q: (
-            q + rng.normal(0.0, std, q.shape) if std > 0.0 else q))
-
-    p_initial = still(views.initial, still_std)
-    p_desired = still(views.desired, 0.0 if desired_image == "exact" else still_std)
-    p_auxiliary = still(views.auxiliary, still_std)
-    bounds = (sensor_bounds if lens is None
-              else distortion.undistorted_image_bounds(sensor_bounds, K_hat, lens_hat))
-    meas = Measurements(K_hat, p_initial, p_desired, p_auxiliary, bounds,
-                        pixel_size=camera.pixel_size,
-                        distortion=None if lens is None else np.asarray(lens_hat, float),
-                        sensor_bounds=None if lens is None else sensor_bounds)
+    noisy_desired = desired_image == "measured"
+    meas = _measurements(camera, views, K_true, K_hat, lens_hat, still_std, noisy_desired, rng)
     return Scenario(
         name=task.name,
         K_true=K_true,
@@ -206,3 +210,35 @@ def scenario_from_task(
         desired_image=desired_image,
         distortion=lens,
     )
+
+
+def _check_image_options(desired_image, still_frames) -> None:
+    """Raise ValueError for a ``desired_image`` or ``still_frames`` :func:`scenario_from_task`
+    does not know."""
+    if desired_image not in ("exact", "measured"):
+        raise ValueError(f"desired_image must be 'exact' or 'measured', got {desired_image!r}")
+    if not (isinstance(still_frames, int | np.integer) and still_frames >= 1):
+        raise ValueError(f"still_frames must be an integer >= 1, got {still_frames!r}")
+
+
+def _measurements(camera, views, K_true, K_hat, lens_hat, still_std, noisy_desired, rng):
+    """The task's :class:`Measurements`: its three still images (``views``: the true
+    camera's pinhole images) as :func:`seen_image` (noise ``still_std``, drawn from ``rng``
+    in view order: initial, desired if ``noisy_desired``, auxiliary) and the image bounds of
+    the estimation side."""
+    lens = camera.distortion
+    sensor_bounds = np.asarray(camera.image_bounds, dtype=float)
+
+    def still(p, std):  # the draws in view order: initial, desired (if noisy), auxiliary
+        return seen_image(p, K_true, lens, K_hat, lens_hat, lambda q: (
+            q + rng.normal(0.0, std, q.shape) if std > 0.0 else q))
+
+    p_initial = still(views.initial, still_std)
+    p_desired = still(views.desired, still_std if noisy_desired else 0.0)
+    p_auxiliary = still(views.auxiliary, still_std)
+    bounds = (sensor_bounds if lens is None
+              else distortion.undistorted_image_bounds(sensor_bounds, K_hat, lens_hat))
+    return Measurements(K_hat, p_initial, p_desired, p_auxiliary, bounds,
+                        pixel_size=camera.pixel_size,
+                        distortion=None if lens is None else np.asarray(lens_hat, float),
+                        sensor_bounds=None if lens is None else sensor_bounds)
