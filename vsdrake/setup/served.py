@@ -39,7 +39,7 @@ from vsdrake.setup.settings import (
 from vsdrake.sim.run_options import stop_rule, task_time_limit
 from vsdrake.sim.stop_rule import TerminationParams
 from vsdrake.tasks import Task, TaskSuite
-from vsdrake.tasks.scenario import Measurements
+from vsdrake.tasks.scenario import Measurements, seen_image
 from vsdrake.vision.decomposition import HomographyDecomposition
 
 __all__ = ["ServedTask", "desired_image", "prepare_served_task", "served_stop_rule"]
@@ -105,26 +105,36 @@ def desired_image(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray
     ValueError
         A point is at or behind the desired camera (naming the task).
     """
-    K = np.asarray(suite.camera_for(task).K, dtype=float)
+    camera = suite.camera_for(task)
+    K = np.asarray(camera.K, dtype=float)
     p_C = points_in_camera(task.X_OC_desired, suite.points_O)
     if np.any(p_C[:, 2] <= 0.0):
         raise ValueError(f"task {task.name!r}: desired view: a target point is behind the camera")
-    p = project(K, p_C)
-    lens = suite.camera_for(task).distortion
-    if lens is not None:
-        p = distortion.distort_pixels(p, K, lens)
-    if config.desired_image == "measured":
-        std = controller_for(suite, task, config).noise_std / np.sqrt(config.still_frames)
-        rng = np.random.default_rng([task_seed(config, task), 104729])
-        p = p + rng.normal(0.0, std, p.shape)
-    return p if lens is None else _undistorted(p, suite, task, config)
+    return seen_image(project(K, p_C), K, camera.distortion, _K_believed(suite, task, config),
+                      believed_distortion(suite, task, config), _still_noise(suite, task, config))
+
+
+def _still_noise(suite: TaskSuite, task: Task, config: RunConfig):
+    """``noisy(p)``: the noise of the desired still image (none for ``--desired-image
+    exact``)."""
+    if config.desired_image != "measured":
+        return lambda p: p
+    std = controller_for(suite, task, config).noise_std / np.sqrt(config.still_frames)
+    rng = np.random.default_rng([task_seed(config, task), 104729])
+    return lambda p: p + rng.normal(0.0, std, p.shape)
 
 
 def _undistorted(p: np.ndarray, suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray:
     """Raw image points undistorted with the believed calibration (a camera with a lens)."""
-    K = believed_K(suite, task, config)
-    K = np.asarray(suite.camera_for(task).K, dtype=float) if K is None else K
+    K = _K_believed(suite, task, config)
     return distortion.undistort_pixels(p, K, believed_distortion(suite, task, config))
+
+
+def _K_believed(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray:
+    """(3, 3) the intrinsics the controller believes: with the calibration error, else the
+    camera's own."""
+    K = believed_K(suite, task, config)
+    return np.asarray(suite.camera_for(task).K, dtype=float) if K is None else K
 
 
 def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initial, p_auxiliary,
@@ -156,14 +166,13 @@ def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initi
     """
     controller = controller_for(suite, task, config)
     camera = suite.camera_for(task)
-    K = believed_K(suite, task, config)
     views = {"initial": np.asarray(p_initial, dtype=float),
              "auxiliary": np.asarray(p_auxiliary, dtype=float)}
     for label, p in views.items():
         if p.shape != (len(suite.points_O), 2) or not np.all(np.isfinite(p)):
             raise ValueError(f"task {task.name!r}: the {label} view from the camera stream has "
                              f"no whole image of the {len(suite.points_O)} points")
-    K = np.asarray(camera.K, dtype=float) if K is None else K
+    K = _K_believed(suite, task, config)
     bounds = np.asarray(camera.image_bounds, dtype=float)
     lens = believed_distortion(suite, task, config)
     if lens is not None:
