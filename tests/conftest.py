@@ -12,6 +12,9 @@ The suite runs on two pytest-xdist workers (``-n 2 --dist loadgroup``: ``.ci/run
 README). :func:`pytest_collection_modifyitems` puts the tests that share a module- or
 session-scoped fixture of ``tests/`` into one ``xdist_group``, so each such fixture is still
 computed once per run, on one worker; every other test goes to whichever worker is free.
+
+:func:`can_render` skips a test module where the VTK renderer cannot run: the modules that
+render use it (``pytestmark = pytest.mark.usefixtures("can_render")``).
 """
 
 from __future__ import annotations
@@ -94,6 +97,18 @@ def pytest_collection_modifyitems(config, items):
             root = find(keys[0])
             name = names.get(root, root).removeprefix("group:")
             item.add_marker(pytest.mark.xdist_group(name))
+
+
+@pytest.fixture(scope="module")
+def can_render():
+    """Skip the module's tests where the rendered camera cannot run here (no VTK render
+    context: :func:`~vsdrake.diagrams.rendered_camera.check_rendering`, with its reason)."""
+    import vsdrake.diagrams.rendered_camera as rc
+
+    try:
+        rc.check_rendering()
+    except rc.RenderUnavailableError as err:
+        pytest.skip(str(err))
 
 
 @dataclass(frozen=True)

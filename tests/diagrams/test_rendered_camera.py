@@ -26,12 +26,7 @@ K800 = np.array([[800.0, 0.0, 400.0], [0.0, 800.0, 400.0], [0.0, 0.0, 1.0]])
 B800 = np.array([[0.0, 800.0], [0.0, 800.0]])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def can_render():
-    try:
-        rc.check_rendering()
-    except rc.RenderUnavailableError as err:
-        pytest.skip(str(err))
+pytestmark = pytest.mark.usefixtures("can_render")  # tests/conftest.py
 
 
 def _errors(spec, poses, found):

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import vsdrake.diagrams.rendered_camera as rc
 
 from vsdrake.geometry.se3 import pose
 from vsdrake.sim.run_options import RunOptions
@@ -21,12 +20,7 @@ CAMERA = CameraModel(
 )
 
 
-@pytest.fixture(scope="module", autouse=True)
-def can_render():
-    try:
-        rc.check_rendering()
-    except rc.RenderUnavailableError as err:
-        pytest.skip(str(err))
+pytestmark = pytest.mark.usefixtures("can_render")  # tests/conftest.py
 
 
 def _near_border_suite() -> TaskSuite:

@@ -24,12 +24,7 @@ LENS = np.array([-0.28, 0.09, 0.001, -0.0005, 0.0])
 X_WO = pose(np.eye(3), np.array([0.2, -0.1, 1.0]))
 
 
-@pytest.fixture(scope="module", autouse=True)
-def can_render():
-    try:
-        rc.check_rendering()
-    except rc.RenderUnavailableError as err:
-        pytest.skip(str(err))
+pytestmark = pytest.mark.usefixtures("can_render")  # tests/conftest.py
 
 
 def _spec(lens=LENS):

@@ -34,12 +34,7 @@ BOUNDS = np.array([[0.0, 1280.0], [0.0, 960.0]])
 X_WO = pose(np.eye(3), np.array([0.2, -0.1, 1.0]))
 
 
-@pytest.fixture(scope="module", autouse=True)
-def can_render():
-    try:
-        rc.check_rendering()
-    except rc.RenderUnavailableError as err:
-        pytest.skip(str(err))
+pytestmark = pytest.mark.usefixtures("can_render")  # tests/conftest.py
 
 
 def _spec(tag=TAG):

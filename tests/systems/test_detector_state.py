@@ -23,12 +23,7 @@ X0 = pose(np.eye(3), [0.02, -0.01, -0.9])
 V = np.array([0.05, -0.1, 0.2, 0.1, 0.05, 0.05])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def can_render():
-    try:
-        rc.check_rendering()
-    except rc.RenderUnavailableError as err:
-        pytest.skip(str(err))
+pytestmark = pytest.mark.usefixtures("can_render")  # tests/conftest.py
 
 
 class _Reader(LeafSystem):
