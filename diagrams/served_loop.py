@@ -71,16 +71,24 @@ class ServedLoop:
 def _reference(builder, plan, meas, config):
     """The planner, or the constant desired image (classical IBVS): ``(system, ports)``."""
     if plan is not None:
-        planner = builder.AddNamedSystem("planner", ImageTrajectoryPlanner(
-            plan, config.period_s, twist_output=config.noise_std > 0.0))
-        return planner, {p: planner.GetOutputPort(p) for p in
-                         ("features_desired", "features_desired_dot", "plan_phase")}
+        planner = builder.AddNamedSystem(
+            "planner",
+            ImageTrajectoryPlanner(plan, config.period_s, twist_output=config.noise_std > 0.0),
+        )
+        return planner, {
+            p: planner.GetOutputPort(p)
+            for p in ("features_desired", "features_desired_dot", "plan_phase")
+        }
     goal = np.asarray(meas.p_desired, dtype=float).ravel()
     ports = {}
-    for name, value in (("features_desired", goal), ("features_desired_dot", 0.0 * goal),
-                        ("plan_phase", np.ones(1))):
-        ports[name] = builder.AddNamedSystem(f"reference_{name}",
-                                             ConstantVectorSource(value)).get_output_port()
+    for name, value in (
+        ("features_desired", goal),
+        ("features_desired_dot", 0.0 * goal),
+        ("plan_phase", np.ones(1)),
+    ):
+        ports[name] = builder.AddNamedSystem(
+            f"reference_{name}", ConstantVectorSource(value)
+        ).get_output_port()
     return None, ports
 
 
@@ -114,19 +122,35 @@ def camera_outputs(builder, station, camera, points_O, period_s: float):
         raise ValueError("detecting in images needs the camera's pixel_size")
     P = np.asarray(points_O, dtype=float)
     radius, _, _ = board_layout(P, TargetBoard())
-    bounds = (camera.raw_image_bounds if isinstance(camera, Measurements)
-              else camera.image_bounds)
-    detector = builder.AddNamedSystem("detector", DiscDetector(
-        disc_colours(len(P)), bounds, camera.pixel_size, centres_O=P[:, :2],
-        radius_O=radius, period_s=period_s))
+    bounds = camera.raw_image_bounds if isinstance(camera, Measurements) else camera.image_bounds
+    detector = builder.AddNamedSystem(
+        "detector",
+        DiscDetector(
+            disc_colours(len(P)),
+            bounds,
+            camera.pixel_size,
+            centres_O=P[:, :2],
+            radius_O=radius,
+            period_s=period_s,
+        ),
+    )
     builder.Connect(station.GetOutputPort("color_image"), detector.GetInputPort("color_image"))
     return detector.GetOutputPort("features"), detector.GetOutputPort("visible"), detector
 
 
-def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np.ndarray,
-                      plan: ImagePlan | None, decomposition: HomographyDecomposition,
-                      config: ControllerConfig, *, lcm=None, channels: Channels | None = None,
-                      task_index: int = 0, watchdog_frames: int = 3) -> ServedLoop:
+def build_served_ibvs(
+    station: Diagram,
+    measurements: Measurements,
+    points_O: np.ndarray,
+    plan: ImagePlan | None,
+    decomposition: HomographyDecomposition,
+    config: ControllerConfig,
+    *,
+    lcm=None,
+    channels: Channels | None = None,
+    task_index: int = 0,
+    watchdog_frames: int = 3,
+) -> ServedLoop:
     """The controller's diagram around ``station`` (module docstring).
 
     Parameters
@@ -165,17 +189,25 @@ def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np
     model = _servo_model(meas, plan, decomposition)
     aged = station.HasOutputPort("image_age")
     history = int(np.ceil(HISTORY_S / T)) + 2 if aged else 0
-    controller = builder.AddNamedSystem("controller",
-                                        AdaptiveIBVSController(model, config, history))
-    termination = builder.AddNamedSystem("termination", TaskTermination(
-        np.array([1.0 / min(meas.K[0, 0], meas.K[1, 1])]), model.num_points, T))
-    systems = {"station": station, "reference": planner, "controller": controller,
-               "termination": termination, "detector": detector}
+    controller = builder.AddNamedSystem(
+        "controller", AdaptiveIBVSController(model, config, history)
+    )
+    termination = builder.AddNamedSystem(
+        "termination",
+        TaskTermination(np.array([1.0 / min(meas.K[0, 0], meas.K[1, 1])]), model.num_points, T),
+    )
+    systems = {
+        "station": station,
+        "reference": planner,
+        "controller": controller,
+        "termination": termination,
+        "detector": detector,
+    }
     _connect_controller(builder, systems, features, visible, reference)
-    active = _gate(builder, systems, termination.GetOutputPort("active"), config,
-                   watchdog_frames)
-    systems["status"] = _add_status(builder, systems, reference, active, meas, T, task_index,
-                                    lcm, channels or Channels())
+    active = _gate(builder, systems, termination.GetOutputPort("active"), config, watchdog_frames)
+    systems["status"] = _add_status(
+        builder, systems, reference, active, meas, T, task_index, lcm, channels or Channels()
+    )
     diagram = builder.Build()
     diagram.set_name("served_ibvs")
     return ServedLoop(diagram, T, {k: v for k, v in systems.items() if v is not None})
@@ -186,8 +218,7 @@ def _undistorted_features(builder, features, meas, n):
     lens images), or ``features`` itself for a pinhole camera."""
     if meas.distortion is None:
         return features
-    undo = builder.AddNamedSystem("undistortion", FeatureUndistortion(
-        meas.K, meas.distortion, n))
+    undo = builder.AddNamedSystem("undistortion", FeatureUndistortion(meas.K, meas.distortion, n))
     builder.Connect(features, undo.GetInputPort("features"))
     return undo.GetOutputPort("features")
 
@@ -199,8 +230,9 @@ def _servo_model(meas, plan, decomposition) -> ServoModel:
     if plan is not None:
         r = meas.feature_radius
         inside = np.asarray(meas.image_bounds, dtype=float) + [[r, -r], [r, -r]]
-    return ServoModel.from_views(meas.K, meas.p_initial, decomposition.solution.n,
-                                 decomposition.H, inside)
+    return ServoModel.from_views(
+        meas.K, meas.p_initial, decomposition.solution.n, decomposition.H, inside
+    )
 
 
 def _connect_controller(builder, systems, features, visible, reference):
@@ -216,8 +248,9 @@ def _connect_controller(builder, systems, features, visible, reference):
         builder.Connect(station.GetOutputPort("image_age"), controller.GetInputPort("image_age"))
     builder.Connect(controller.GetOutputPort("depth_estimate"), termination.GetInputPort("depth"))
     builder.Connect(visible, termination.GetInputPort("visible"))
-    builder.Connect(controller.GetOutputPort("feature_error"),
-                    termination.GetInputPort("feature_error"))
+    builder.Connect(
+        controller.GetOutputPort("feature_error"), termination.GetInputPort("feature_error")
+    )
     builder.Connect(reference["plan_phase"], termination.GetInputPort("plan_phase"))
 
 
@@ -227,10 +260,12 @@ def _gate(builder, systems, active, config, watchdog_frames):
     planner follows the controller's time scale. Returns the ``active`` port in use."""
     station, controller, planner = systems["station"], systems["controller"], systems["reference"]
     if station.HasOutputPort("capture_time"):
-        watchdog = builder.AddNamedSystem("watchdog", ImageWatchdog(config.period_s,
-                                                                    watchdog_frames))
-        builder.Connect(station.GetOutputPort("capture_time"),
-                        watchdog.GetInputPort("capture_time"))
+        watchdog = builder.AddNamedSystem(
+            "watchdog", ImageWatchdog(config.period_s, watchdog_frames)
+        )
+        builder.Connect(
+            station.GetOutputPort("capture_time"), watchdog.GetInputPort("capture_time")
+        )
         builder.Connect(active, watchdog.GetInputPort("active"))
         active, systems["watchdog"] = watchdog.GetOutputPort("active"), watchdog
     builder.Connect(active, controller.GetInputPort("active"))
@@ -238,15 +273,19 @@ def _gate(builder, systems, active, config, watchdog_frames):
         builder.Connect(controller.GetOutputPort("time_scale"), planner.GetInputPort("time_scale"))
         builder.Connect(active, planner.GetInputPort("active"))
         if config.noise_std > 0.0:
-            builder.Connect(planner.GetOutputPort("V_desired_scaled"),
-                            controller.GetInputPort("V_desired_scaled"))
+            builder.Connect(
+                planner.GetOutputPort("V_desired_scaled"),
+                controller.GetInputPort("V_desired_scaled"),
+            )
     return active
 
 
 def _add_status(builder, systems, reference, active, meas, T, task_index, lcm, channels):
     station, controller = systems["station"], systems["controller"]
-    status = builder.AddNamedSystem("status", ServeStatusEncoder(
-        len(meas.p_initial), T, min(meas.K[0, 0], meas.K[1, 1]), task_index))
+    status = builder.AddNamedSystem(
+        "status",
+        ServeStatusEncoder(len(meas.p_initial), T, min(meas.K[0, 0], meas.K[1, 1]), task_index),
+    )
     for name in ("features_desired", "features_desired_dot", "plan_phase"):
         builder.Connect(reference[name], status.GetInputPort(name))
     for name in ("time_scale", "feature_error", "depth_estimate"):
@@ -256,11 +295,16 @@ def _add_status(builder, systems, reference, active, meas, T, task_index, lcm, c
         if station.HasOutputPort(name):
             builder.Connect(station.GetOutputPort(name), status.GetInputPort(name))
     if "watchdog" in systems:
-        builder.Connect(systems["watchdog"].GetOutputPort("halted"),
-                        status.GetInputPort("halted"))
+        builder.Connect(systems["watchdog"].GetOutputPort("halted"), status.GetInputPort("halted"))
     if lcm is not None:
-        publisher = builder.AddNamedSystem("status_publisher", LcmPublisherSystem.Make(
-            channels.serve_status, lcmt_drake_signal, lcm,
-            publish_triggers={TriggerType.kForced}))
+        publisher = builder.AddNamedSystem(
+            "status_publisher",
+            LcmPublisherSystem.Make(
+                channels.serve_status,
+                lcmt_drake_signal,
+                lcm,
+                publish_triggers={TriggerType.kForced},
+            ),
+        )
         builder.Connect(status.GetOutputPort("message"), publisher.get_input_port())
     return status

@@ -40,9 +40,7 @@ def test_no_function_is_longer_than_the_limit():
         for path in sorted((ROOT / folder).rglob("*.py"))
         for name, line, length in _long_functions(path.read_text(encoding="utf-8"))
     ]
-    assert not offenders, f"functions over {MAX_LINES} lines (split them):\n" + "\n".join(
-        offenders
-    )
+    assert not offenders, f"functions over {MAX_LINES} lines (split them):\n" + "\n".join(offenders)
 
 
 def test_the_check_finds_long_functions_and_methods():

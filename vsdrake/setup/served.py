@@ -110,8 +110,14 @@ def desired_image(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray
     p_C = points_in_camera(task.X_OC_desired, suite.points_O)
     if np.any(p_C[:, 2] <= 0.0):
         raise ValueError(f"task {task.name!r}: desired view: a target point is behind the camera")
-    return seen_image(project(K, p_C), K, camera.distortion, _K_believed(suite, task, config),
-                      believed_distortion(suite, task, config), _still_noise(suite, task, config))
+    return seen_image(
+        project(K, p_C),
+        K,
+        camera.distortion,
+        _K_believed(suite, task, config),
+        believed_distortion(suite, task, config),
+        _still_noise(suite, task, config),
+    )
 
 
 def _still_noise(suite: TaskSuite, task: Task, config: RunConfig):
@@ -137,8 +143,15 @@ def _K_believed(suite: TaskSuite, task: Task, config: RunConfig) -> np.ndarray:
     return np.asarray(suite.camera_for(task).K, dtype=float) if K is None else K
 
 
-def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initial, p_auxiliary,
-                        *, feature_radius: float = 0.0) -> ServedTask:
+def prepare_served_task(
+    suite: TaskSuite,
+    task: Task,
+    config: RunConfig,
+    p_initial,
+    p_auxiliary,
+    *,
+    feature_radius: float = 0.0,
+) -> ServedTask:
     """Plan one task from the still images the camera stream gave.
 
     Parameters
@@ -166,27 +179,43 @@ def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initi
     """
     controller = controller_for(suite, task, config)
     camera = suite.camera_for(task)
-    views = {"initial": np.asarray(p_initial, dtype=float),
-             "auxiliary": np.asarray(p_auxiliary, dtype=float)}
+    views = {
+        "initial": np.asarray(p_initial, dtype=float),
+        "auxiliary": np.asarray(p_auxiliary, dtype=float),
+    }
     for label, p in views.items():
         if p.shape != (len(suite.points_O), 2) or not np.all(np.isfinite(p)):
-            raise ValueError(f"task {task.name!r}: the {label} view from the camera stream has "
-                             f"no whole image of the {len(suite.points_O)} points")
+            raise ValueError(
+                f"task {task.name!r}: the {label} view from the camera stream has "
+                f"no whole image of the {len(suite.points_O)} points"
+            )
     K = _K_believed(suite, task, config)
     bounds = np.asarray(camera.image_bounds, dtype=float)
     lens = believed_distortion(suite, task, config)
     if lens is not None:
         views = {label: _undistorted(p, suite, task, config) for label, p in views.items()}
         bounds = distortion.undistorted_image_bounds(bounds, K, lens)
-    meas = Measurements(K, views["initial"], desired_image(suite, task, config),
-                        views["auxiliary"], bounds, pixel_size=camera.pixel_size,
-                        feature_radius=float(feature_radius), distortion=lens,
-                        sensor_bounds=None if lens is None else camera.image_bounds)
+    meas = Measurements(
+        K,
+        views["initial"],
+        desired_image(suite, task, config),
+        views["auxiliary"],
+        bounds,
+        pixel_size=camera.pixel_size,
+        feature_radius=float(feature_radius),
+        distortion=lens,
+        sensor_bounds=None if lens is None else camera.image_bounds,
+    )
     still = controller.noise_std / float(np.sqrt(config.still_frames))
     if config.method == "planned":
         plan, decomposition = plan_measurements(
-            meas, still, controller, duration_s=config.duration_s, policy=config.policy,
-            safety_margin=config.safety_margin)
+            meas,
+            still,
+            controller,
+            duration_s=config.duration_s,
+            policy=config.policy,
+            safety_margin=config.safety_margin,
+        )
     else:
         plan, decomposition = None, decompose_measurements(meas, still)
     return ServedTask(task, config, controller, meas, still, plan, decomposition)

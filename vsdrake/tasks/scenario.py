@@ -230,15 +230,30 @@ def _measurements(camera, views, K_true, K_hat, lens_hat, still_std, noisy_desir
     sensor_bounds = np.asarray(camera.image_bounds, dtype=float)
 
     def still(p, std):  # the draws in view order: initial, desired (if noisy), auxiliary
-        return seen_image(p, K_true, lens, K_hat, lens_hat, lambda q: (
-            q + rng.normal(0.0, std, q.shape) if std > 0.0 else q))
+        return seen_image(
+            p,
+            K_true,
+            lens,
+            K_hat,
+            lens_hat,
+            lambda q: q + rng.normal(0.0, std, q.shape) if std > 0.0 else q,
+        )
 
     p_initial = still(views.initial, still_std)
     p_desired = still(views.desired, still_std if noisy_desired else 0.0)
     p_auxiliary = still(views.auxiliary, still_std)
-    bounds = (sensor_bounds if lens is None
-              else distortion.undistorted_image_bounds(sensor_bounds, K_hat, lens_hat))
-    return Measurements(K_hat, p_initial, p_desired, p_auxiliary, bounds,
-                        pixel_size=camera.pixel_size,
-                        distortion=None if lens is None else np.asarray(lens_hat, float),
-                        sensor_bounds=None if lens is None else sensor_bounds)
+    bounds = (
+        sensor_bounds
+        if lens is None
+        else distortion.undistorted_image_bounds(sensor_bounds, K_hat, lens_hat)
+    )
+    return Measurements(
+        K_hat,
+        p_initial,
+        p_desired,
+        p_auxiliary,
+        bounds,
+        pixel_size=camera.pixel_size,
+        distortion=None if lens is None else np.asarray(lens_hat, float),
+        sensor_bounds=None if lens is None else sensor_bounds,
+    )
