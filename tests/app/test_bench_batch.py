@@ -93,3 +93,48 @@ def test_bench_refuses_bad_batch_sizes_and_suite_tasks(tmp_path, capsys, bad):
     out = tmp_path / "b.json"
     assert main(["bench", "--out", str(out), *bad]) == 2
     assert bad[0] in capsys.readouterr().err and not out.exists()
+
+
+def test_the_suite_figure_counts_its_task_frames_without_touching_results(tmp_path):
+    """The counted job functions give the results of the plain ones and write their batches'
+    task-frames beside them; the suite figure reports the same run's waste ratio."""
+    from vsdrake.app.run import run_tasks
+    from vsdrake.setup.config import RunConfig
+    from vsdrake.tasks.suites import random_suite
+
+    suite, config = random_suite(3, 0), RunConfig(method="planned")
+
+    def entries(results):
+        return [{k: v for k, v in r.to_json().items() if "wall" not in k} for r in results]
+
+    counted = bench_batch.counted_batch(str(tmp_path), suite, suite.tasks, config)
+    assert entries(counted) == entries(run_tasks(suite, suite.tasks, config))
+    assert not any("frames" in k or "waste" in k for r in entries(counted) for k in r)
+    (batch,) = bench_batch.read_segments(tmp_path)
+    assert batch.names == tuple(suite.names) and batch.segment_tasks == (3,)
+    assert batch.segment_frames == (max(batch.needed_frames),)
+    one = bench_batch.counted_task(str(tmp_path), suite, suite.tasks[0], config)
+    assert entries([one]) == entries(counted[:1])
+    assert len(bench_batch.read_segments(tmp_path)) == 2
+
+    figure = bench_batch.suite_wall_time(3, 0)
+    assert figure["tasks"] == 3 and figure["converged"] + figure["errors"] <= 3
+    assert figure["simulated_batches"] >= 1 and figure["compactions"] >= 0
+    assert figure["task_frames_stepped"] >= figure["task_frames_needed"] > 0
+    assert figure["waste_ratio"] == pytest.approx(
+        figure["task_frames_stepped"] / figure["task_frames_needed"])
+    assert figure["waste_ratio"] >= 1.0
+    assert figure["waste_ratio_without_compaction"] >= figure["waste_ratio"] - 1e-12
+    text = "\n".join(format_batched(None, figure))
+    assert f"waste ratio {figure['waste_ratio']:.3f}" in text and "1.0: none" in text
+
+
+def test_waste_figures_of_recorded_batches():
+    from vsdrake.sim.segments import BatchSegments
+
+    batches = [BatchSegments(("a", "b"), (10, 30), (20, 10), (2, 1)),  # compacted once
+               BatchSegments(("c",), (5,), (5,), (1,))]
+    fig = bench_batch.waste_figures(batches)
+    assert fig == {"waste_ratio": pytest.approx(55 / 45), "task_frames_stepped": 55,
+                   "task_frames_needed": 45, "simulated_batches": 2, "compactions": 1,
+                   "waste_ratio_without_compaction": pytest.approx((2 * 30 + 5) / 45)}

@@ -1,7 +1,8 @@
 """``vsdrake bench``: the cost per control step of the Drake closed loop against a plain
 numpy loop of the same method, and the planner's cost per plan, measured in one run; with
 the batched figures of :mod:`vsdrake.app.bench_batch` (per task-step at M = 1, 10, 100,
-1000 tasks per loop, and a random suite end to end).
+1000 tasks per loop, and a random suite end to end, with the waste ratio of its batches:
+task-frames stepped per task-frame needed, 1.0 being none).
 
 Timings on shared machines are noisy: every figure is the median of several repetitions,
 and the ratios compare numbers measured in the same run, interleaved.
@@ -215,7 +216,9 @@ def run_bench(out: str | Path | None = None, *, repeats: int = 7, t_end: float =
     workers : worker processes of the suite figure.
     batch_sizes : tasks per loop of the batched figures (``batched_loops``; empty: skip).
     suite_tasks : if > 0, the wall time of ``vsdrake run`` (planned, default batches) of a
-        random suite of this many tasks with ``workers`` processes (``suite_end_to_end``).
+        random suite of this many tasks with ``workers`` processes (``suite_end_to_end``),
+        with the waste ratio of the same run's batches (``suite_end_to_end.waste_ratio``:
+        :func:`~vsdrake.app.bench_batch.waste_figures`).
     render_frames : if > 0, the rendered cameras' render + detection time per frame (discs,
         800x800: ``render_camera``; AprilTag, 1280x960: ``render_tag_camera``)
         over this many frames (``render_camera``; target <= 40 ms median).

@@ -47,6 +47,7 @@ from vsdrake.sim.compaction import DEFAULT_COMPACTION, CompactionRule, carry_sta
 from vsdrake.sim.metrics import reference_paths_O
 from vsdrake.sim.record import SIGNALS, RunInfo, SimulationRecord
 from vsdrake.sim.result import TARGET_LOST_ENDS
+from vsdrake.sim.segments import report_segments
 from vsdrake.sim.stop_rule import RUNNING, end_message, end_reason
 
 __all__ = ["simulate", "simulate_batch", "first_non_finite"]
@@ -271,7 +272,9 @@ def simulate_batch(loop, options: run_options.RunOptions | None = None,
     record is the same, bitwise, whatever the batch and its compactions. A task's record
     (logs and ``info``) ends at its own end; ``wall_time_s`` is its share of the batch's wall
     time. An exception stops the whole batch: every task still running gets the end reason
-    ``error`` with the message (the batch runner then reruns those tasks one by one).
+    ``error`` with the message (the batch runner then reruns those tasks one by one). Inside
+    a :func:`~vsdrake.sim.segments.recording_segments` scope, the diagrams it ran in are
+    recorded there (task-frames, never in a record).
 
     Parameters
     ----------
@@ -324,6 +327,7 @@ def simulate_batch(loop, options: run_options.RunOptions | None = None,
             record = replace(record, info=info)
             log.warning("%s: %s", loop.scenarios[m].name, info.message)
         records.append(record)
+    report_segments(segments, records, loop.config.period_s)  # only inside a scope
     return records
 
 
