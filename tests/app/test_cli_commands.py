@@ -104,6 +104,7 @@ def test_bench_command(tmp_path, capsys):
         assert ten["drake_us_per_task_step"] > 0 and ten["numpy_us_per_task_step"] > 0
     suite = result["suite_end_to_end"]
     assert suite["tasks"] == 2 and suite["wall_time_s"] > 0
+    assert suite["waste_ratio"] >= 1.0 and suite["task_frames_needed"] > 0
     keys = [k for k, v in result.items() if isinstance(v, dict) and "drake_us_per_step" in v]
     assert sorted(keys) == sorted(f"{m}_{p}" for m in ("planned", "classical")
                                   for p in ("python_kinematics", "cxx_kinematics"))
