@@ -82,7 +82,7 @@ def test_exact_images_identify_the_plane_distance_within_the_first_frames():
             X = X @ se3.pose(R[0], t[0])
         p = image(X).ravel()
         estimates[estimator] = (
-            1.0 / servo_step(model, config, state, p, p, np.zeros_like(p)).theta_hat[0]
+            1.0 / servo_step(model, config, state, p, p, np.zeros_like(p)).law.theta_hat[0]
         )
     assert abs(estimates["least_squares"] - d_i) < 1e-4 * d_i
     assert estimates["gradient"] < 0.5 * d_i

@@ -4,11 +4,13 @@ it knows (:class:`ServoModel`), its state (:class:`ServoState`) and one frame's 
 One call of :func:`servo_step` is what the controller does at each camera frame (period ``T``):
 
 1. validate the measured features ``x`` (NaN/inf are rejected with a message);
-2. depth estimates ``Z^`` by the chosen mode (``plane`` = law L2, ``point`` = law L1, ``true``
-   = oracle depths, ``constant`` = desired-view depths from the scaled reconstruction);
+2. depth estimates ``Z^`` by the configured depth law (:attr:`ControllerConfig.depth_law`,
+   :mod:`~vsdrake.control.depth`: ``plane`` = law L2, ``point`` = law L1, ``true`` = oracle
+   depths, ``constant`` = desired-view depths from the scaled reconstruction), corrected with
+   the frame;
 3. ``J^ = J(x, Z^)``, ``V = J^+ (beta x_d_dot + k (x_d - x))`` within the velocity bounds, where
    ``beta`` slows the reference when the bounds would be exceeded;
-4. the observer's prediction for the next frame under the new twist.
+4. the law's prediction for the next frame under the new twist.
 
 Under image noise (``config.noise_std > 0``, the noise the controller believes, in K's image
 units) the plane law filters its depth ratios and weights its adaptation by the excitation
@@ -36,6 +38,7 @@ Used unchanged by the Drake controller system and by the plain numpy baseline lo
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from functools import cached_property
 
 import numpy as np
 
@@ -47,7 +50,6 @@ from vsdrake.control.law import bound_twists, pinv_solve
 from vsdrake.geometry.projection import normalize
 from vsdrake.planning.bounds import DEFAULT_VELOCITY_BOUNDS, VelocityBounds
 from vsdrake.vision.homography import (
-    FRAME_RATIO_FAULTS,
     depth_ratios,
     euclidean_homography,
     four_point_basis_batch,
@@ -67,7 +69,7 @@ __all__ = [
 ]
 
 
-DEPTH_MODES = ("plane", "point", "true", "constant")
+DEPTH_MODES = tuple(dep.DEPTH_LAWS)
 #: How the ``plane`` law estimates ``1/d_i`` with exact images (:class:`ControllerConfig`).
 THETA_ESTIMATORS = ("least_squares", "gradient")
 
@@ -179,6 +181,21 @@ class ControllerConfig:
                 f"ControllerConfig.barrier_level must be >= 0, got {self.barrier_level}")
         if self.damping < 0.0 or self.rcond < 0.0:
             raise ValueError("ControllerConfig.damping and rcond must be >= 0")
+
+    @cached_property
+    def depth_law(self) -> dep.DepthLaw:
+        """The configured depth law (:func:`~vsdrake.control.depth.make_depth_law`: the
+        ``depth_mode``, the observer gains, the period, the distance guess, and for ``plane``
+        the noise and the ``theta_estimator``), built once."""
+        return dep.make_depth_law(
+            self.depth_mode,
+            gains=self.observer,
+            period_s=self.period_s,
+            distance_guess_m=self.distance_guess_m,
+            noise_std=self.noise_std,
+            theta_estimator=self.theta_estimator,
+            exact_fit_std=self.exact_fit_std,
+        )
 
     @property
     def velocity_bounds(self) -> VelocityBounds:
@@ -350,69 +367,47 @@ class ServoState:
         Twist commands ``[omega; v]`` [rad/s, m/s] held over the next frame.
     time_scale : (M,) array
         ``beta`` in ``[0, 1]``, the rate at which the reference advances.
-    theta_hat : (M,) array
-        Estimates of ``1/d_i`` [1/m] (``plane`` mode; kept for the others).
-    rho_hat : (M, N) array
-        Per-point inverse depths [1/m] (``point`` mode).
-    s_hat : (M, N, 2) array
-        The observer's predicted normalised features for the next frame.
     depth_estimate : (M, N) array
         Depths used at the last update [m].
-    zeta : (M, N) array
-        Filtered depth ratios (``plane`` mode under noise; NaN before the first frame).
-    zeta_var : (M,) array
-        Their variance (of ``log zeta``).
     rest_frames : (M,) array
         Frames since the error settled at the noise level (gain averaging).
-    x_prev : (M, N, 2) array
-        Normalised features of the last frame (NaN before the first).
-    rls_info : (M,) array
-        Information of the least-squares estimate of ``theta`` [m^2].
+    law : LawState
+        The depth law's state (:attr:`ControllerConfig.depth_law`; e.g.
+        :class:`~vsdrake.control.depth.PlaneState`), predicted for the next frame.
     """
 
     V_WC_C: np.ndarray
     time_scale: np.ndarray
-    theta_hat: np.ndarray
-    rho_hat: np.ndarray
-    s_hat: np.ndarray
     depth_estimate: np.ndarray
-    zeta: np.ndarray
-    zeta_var: np.ndarray
     rest_frames: np.ndarray
-    x_prev: np.ndarray
-    rls_info: np.ndarray
+    law: dep.LawState
 
     def take(self, idx) -> ServoState:
         """The tasks ``idx`` (indices or a boolean mask)."""
-        return ServoState(*(getattr(self, f.name)[idx] for f in fields(self)))
+        return ServoState(self.V_WC_C[idx], self.time_scale[idx], self.depth_estimate[idx],
+                          self.rest_frames[idx], self.law.take(idx))
 
     def put(self, idx, part: ServoState) -> ServoState:
         """A copy with the tasks ``idx`` replaced by those of ``part``."""
         out = {}
-        for f in fields(self):
-            a = getattr(self, f.name).copy()
-            a[idx] = getattr(part, f.name)
-            out[f.name] = a
-        return ServoState(**out)
+        for name in ("V_WC_C", "time_scale", "depth_estimate", "rest_frames"):
+            a = getattr(self, name).copy()
+            a[idx] = getattr(part, name)
+            out[name] = a
+        return ServoState(**out, law=self.law.put(idx, part.law))
 
 
 def initial_state(model: ServoModel, config: ControllerConfig) -> ServoState:
-    """State before the first frame: at rest, depths from the scaled reconstruction and ``d^_i``."""
+    """State before the first frame: at rest, depths from the scaled reconstruction and ``d^_i``,
+    the depth law's initial state."""
     c = model._c_initial  # Z_j / d_i = 1 / c_j
-    d_hat = config.distance_guess_m
-    M, n = model.num_tasks, model.num_points
+    M = model.num_tasks
     return ServoState(
         V_WC_C=np.zeros((M, 6)),
         time_scale=np.ones(M),
-        theta_hat=np.full(M, 1.0 / d_hat),
-        rho_hat=c / d_hat,
-        s_hat=model.m_initial[:, :, :2].copy(),
-        depth_estimate=d_hat / c,
-        zeta=np.full((M, n), np.nan),
-        zeta_var=np.zeros(M),
+        depth_estimate=config.distance_guess_m / c,
         rest_frames=np.zeros(M),
-        x_prev=np.full((M, n, 2), np.nan),
-        rls_info=np.full(M, d_hat * d_hat),  # prior: theta = 1/d^ with a std of 1/d^
+        law=config.depth_law.initial_state(model),
     )
 
 
@@ -444,52 +439,6 @@ def _rest_frames(config, sigma, state, error, xd_dot, model) -> np.ndarray:
     rest = np.where(e < level, state.rest_frames + 1.0,
                     np.where(e > 2.0 * level, 0.0, state.rest_frames))
     return np.where(counting, rest, 0.0)
-
-
-def _plane_depths(model, config, state, p, x_n, sigma, V_prev):
-    """Law L2: ``(Z, theta_hat, zeta, zeta_var, rls_info, innovation)`` of this frame
-    (``V_prev``: the twist that moved the camera since the last image)."""
-    T, g = config.period_s, config.observer
-    zeta_meas, why = model.depth_ratios(p, x_n)
-    noisy = config.noise_std > 0.0
-    have_prev = np.isfinite(state.zeta).all(axis=1)
-    failed = why != 0
-    if failed.any():
-        bad = failed & ~(noisy & have_prev)
-        if bad.any():  # no ratios and nothing to predict them from: the task cannot go on
-            i = int(np.flatnonzero(bad)[0])
-            raise ValueError(FRAME_RATIO_FAULTS[int(why[i])]
-                             + (f" (task {i} of the batch)" if len(bad) > 1 else ""))
-        zeta_meas[failed] = np.nan  # a noisy frame's homography is inconsistent: predict only
-    theta_hat = state.theta_hat
-    if noisy:
-        zeta, zeta_var = dep.filter_depth_ratios(
-            state.zeta, state.zeta_var, zeta_meas, x_n, V_prev, theta_hat, T, sigma
-        )
-    else:  # exact images: the measured ratios as they are
-        zeta, zeta_var = zeta_meas, state.zeta_var
-    rls_info = state.rls_info
-    if noisy or config.theta_estimator == "least_squares":
-        # recursive least squares on the frame-to-frame motion; with exact images the motion
-        # of one frame fixes theta (the gradient observer needs seconds, docs/method.md §10)
-        if not noisy:
-            sigma = np.full_like(sigma, config.exact_fit_std)
-        innovation = x_n - state.s_hat
-        ready = np.all(np.isfinite(state.x_prev), axis=(1, 2)) & have_prev
-        if np.any(ready):
-            x_prev = np.where(ready[:, None, None], state.x_prev, x_n)
-            z_prev = np.where(ready[:, None], state.zeta, 1.0)
-            info, th = dep.plane_rls_update(rls_info, theta_hat, x_prev, z_prev, x_n,
-                                            V_prev, T, sigma)
-            lo = np.max(zeta, axis=1) / g.max_depth_m
-            th = np.clip(th, lo, np.maximum(lo, np.min(zeta, axis=1) / g.min_depth_m))
-            rls_info = np.where(ready, info, rls_info)
-            theta_hat = np.where(ready, th, theta_hat)
-    else:
-        theta_hat, innovation = dep.plane_correct(
-            theta_hat, state.s_hat, x_n, zeta, V_prev, T, g
-        )
-    return zeta / theta_hat[:, None], theta_hat, zeta, zeta_var, rls_info, innovation
 
 
 def _present(model, x, x_n, Z, latency: LatencyInput, T: float):
@@ -583,31 +532,25 @@ def servo_step(
     sigma = sigma_normalised(model, config)
     delayed = latency is not None and bool(np.any(latency.image_age > 0.0))
     V_prev = latency.twist_between_images(T) if delayed else state.V_WC_C
-    depths = _frame_depths(model, config, state, p, x_n, sigma, V_prev, depth_true)
-    Z = depths.Z
+    law = config.depth_law
+    Z, corrected = law.correct(model, state.law, dep.DepthFrame(p, x_n, V_prev, sigma,
+                                                                depth_true))
     x_now, xn_now, Z_now = _present(model, x, x_n, Z, latency, T) if delayed else (x, x_n, Z)
     error = x_d - x_now
     if not config.feedforward:
         xd_dot = np.zeros_like(x)
     rest = _rest_frames(config, sigma, state, error, xd_dot, model)
     J = model.interaction(xn_now, Z_now)
-    V_fb, V_ff = _feedback_and_feedforward(config, J, error, xd_dot, rest, depths.theta_hat,
-                                           V_desired_scaled)
+    V_fb, V_ff = _feedback_and_feedforward(config, J, error, xd_dot, rest,
+                                           law.inverse_distance(corrected), V_desired_scaled)
     V, beta = _commanded_twist(model, config, state, J, x_now, x_d, V_fb, V_ff)
     V_next = latency.twist_to_next_image(T, V) if delayed else V  # until the next image
-    rho_hat, s_hat = _predicted_features(config, state, depths, x_n, V_next)
     return ServoState(
         V_WC_C=V,
         time_scale=np.asarray(beta, dtype=float).reshape(M),
-        theta_hat=np.asarray(depths.theta_hat, dtype=float).reshape(M),
-        rho_hat=rho_hat,
-        s_hat=s_hat,
         depth_estimate=Z_now,
-        zeta=depths.zeta,
-        zeta_var=np.asarray(depths.zeta_var, dtype=float).reshape(M),
         rest_frames=rest,
-        x_prev=x_n,
-        rls_info=np.asarray(depths.rls_info, dtype=float).reshape(M),
+        law=law.predict(corrected, x_n, V_next),
     )
 
 
@@ -646,52 +589,15 @@ def _checked_inputs(M, n, features, features_desired, features_desired_dot):
     return x, x_d, xd_dot
 
 
-@dataclass(frozen=True)
-class _FrameDepths:
-    """The depth law's correction at one frame: the depths ``Z`` (M, N) [m] and the law's
-    updated estimates (those of the other laws passed on unchanged)."""
-
-    Z: np.ndarray
-    innovation: np.ndarray
-    theta_hat: np.ndarray
-    rho_hat: np.ndarray
-    zeta: np.ndarray
-    zeta_var: np.ndarray
-    rls_info: np.ndarray
-
-
-def _frame_depths(model, config, state, p, x_n, sigma, V_prev, depth_true) -> _FrameDepths:
-    """The configured depth law's depths of this frame (``V_prev``: the twist that moved the
-    camera since the last image)."""
-    M, n = model.num_tasks, model.num_points
-    T, g, mode = config.period_s, config.observer, config.depth_mode
-    theta_hat, rho_hat = state.theta_hat, state.rho_hat
-    zeta, zeta_var, rls_info = state.zeta, state.zeta_var, state.rls_info
-    if mode == "plane":
-        Z, theta_hat, zeta, zeta_var, rls_info, innovation = _plane_depths(
-            model, config, state, p, x_n, sigma, V_prev)
-    elif mode == "point":
-        rho_hat, innovation = dep.point_correct(rho_hat, state.s_hat, x_n, V_prev, T, g)
-        Z = 1.0 / rho_hat
-    elif mode == "true":
-        if depth_true is None:
-            raise ValueError("controller: depth_mode 'true' needs the true depths (oracle input)")
-        Z = np.asarray(depth_true, dtype=float).reshape(M, n)
-        innovation = x_n - state.s_hat
-    else:  # constant
-        Z = config.distance_guess_m * model.zeta_desired
-        innovation = x_n - state.s_hat
-    return _FrameDepths(Z, innovation, theta_hat, rho_hat, zeta, zeta_var, rls_info)
-
-
 def _feedback_and_feedforward(config, J, error, xd_dot, rest, theta_hat, V_desired_scaled):
     """The feedback twists ``k J^+ e`` and the feedforward twists (M, 6), before the bounds
-    (under noise: the averaging gain, the plane law's reference-twist feedforward and, tracking
-    a plan, the noise-aware inverse; module docstring)."""
+    (under noise: the averaging gain, the reference-twist feedforward of a law that estimates
+    ``theta_hat = 1/d_i`` (the plane law; None for the others) and, tracking a plan, the
+    noise-aware inverse; module docstring)."""
     M = len(error)
     ff = xd_dot
     noisy = config.noise_std > 0.0
-    if (noisy and config.depth_mode == "plane" and V_desired_scaled is not None
+    if (noisy and theta_hat is not None and V_desired_scaled is not None
             and config.feedforward):
         V_ref = np.asarray(V_desired_scaled, dtype=float).reshape(M, 6)
         V_ff = np.concatenate([V_ref[:, :3], V_ref[:, 3:] / theta_hat[:, None]], axis=1)
@@ -713,17 +619,3 @@ def _feedback_and_feedforward(config, J, error, xd_dot, rest, theta_hat, V_desir
     rhs[..., 0], rhs[..., 1] = error, ff
     X = pinv_solve(J, rhs, config.rcond, config.damping)
     return k[:, None] * X[:, :, 0], X[:, :, 1]
-
-
-def _predicted_features(config, state, depths: _FrameDepths, x_n, V_next):
-    """``(rho_hat, s_hat)``: the law's prediction of the next frame's normalised features
-    under the twist ``V_next`` held until the next image (``rho_hat`` moves with ``point``)."""
-    T, g, mode = config.period_s, config.observer, config.depth_mode
-    if mode == "plane":
-        s_hat = dep.plane_predict(depths.theta_hat, state.s_hat, depths.innovation, x_n,
-                                  depths.zeta, V_next, T, g)
-        return depths.rho_hat, s_hat
-    if mode == "point":
-        return dep.point_predict(depths.rho_hat, state.s_hat, depths.innovation, x_n, V_next,
-                                 T, g)
-    return depths.rho_hat, x_n

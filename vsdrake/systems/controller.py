@@ -18,11 +18,6 @@ from vsdrake.control.servo import (
 
 __all__ = ["AdaptiveIBVSController"]
 
-# the observer's state per task, packed in one discrete-state vector: (name, a, b) for a
-# field of a * N + b numbers per task
-_OBSERVER = (("theta_hat", 0, 1), ("rho_hat", 1, 0), ("s_hat", 2, 0), ("zeta", 1, 0),
-             ("zeta_var", 0, 1), ("rest_frames", 0, 1), ("x_prev", 2, 0), ("rls_info", 0, 1))
-
 
 class AdaptiveIBVSController(LeafSystem):
     """IBVS with on-line depth adaptation for M tasks, updated at the camera rate.
@@ -31,6 +26,10 @@ class AdaptiveIBVSController(LeafSystem):
     and holds the resulting commands in discrete state, output with
     ``DeclareStateOutputPort`` (no direct feedthrough: the visual loop has no algebraic loop).
     A task whose ``active`` input is 0 is frozen: its state is held and its twist is zero.
+    All of the controller's state is in the Context (discrete state, task-major): the twists,
+    the time scales, the depths, the history of commands and, in one vector, each task's
+    frames at rest and its depth law's state (:attr:`ControllerConfig.depth_law`, e.g.
+    :class:`~vsdrake.control.depth.PlaneState`, packed with its ``to_rows``).
 
     .. pydrake_system::
 
@@ -80,7 +79,7 @@ class AdaptiveIBVSController(LeafSystem):
         M, n = model.num_tasks, model.num_points
         self._M, self._n = M, n
         s0 = initial_state(model, config)
-        self._sizes = [(name, a * n + b) for name, a, b in _OBSERVER]
+        self._law_state = type(s0.law)  # the law's state, after rest_frames in self._obs
         self._V = self.DeclareDiscreteState(BasicVector(s0.V_WC_C.ravel()))
         self._beta = self.DeclareDiscreteState(BasicVector(s0.time_scale))
         self._obs = self.DeclareDiscreteState(BasicVector(self._pack_observer(s0)))
@@ -111,28 +110,19 @@ class AdaptiveIBVSController(LeafSystem):
         return self._M
 
     def _pack_observer(self, s: ServoState) -> np.ndarray:
-        return np.concatenate([np.reshape(getattr(s, name), (self._M, -1))
-                               for name, _ in self._sizes], axis=1).ravel()
+        """``[rest_frames, law state]`` per task, task by task."""
+        rows = s.law.to_rows(self._M)
+        return np.concatenate([s.rest_frames.reshape(self._M, 1), rows], axis=1).ravel()
 
     def _state(self, context) -> ServoState:
         M, n = self._M, self._n
         obs = context.get_discrete_state(self._obs).value().reshape(M, -1)
-        parts, i = {}, 0
-        for name, size in self._sizes:
-            parts[name] = obs[:, i: i + size]
-            i += size
         return ServoState(
             V_WC_C=context.get_discrete_state(self._V).value().reshape(M, 6),
             time_scale=context.get_discrete_state(self._beta).value(),
-            theta_hat=parts["theta_hat"][:, 0],
-            rho_hat=parts["rho_hat"],
-            s_hat=parts["s_hat"].reshape(M, n, 2),
             depth_estimate=context.get_discrete_state(self._depth).value().reshape(M, n),
-            zeta=parts["zeta"],
-            zeta_var=parts["zeta_var"][:, 0],
-            rest_frames=parts["rest_frames"][:, 0],
-            x_prev=parts["x_prev"].reshape(M, n, 2),
-            rls_info=parts["rls_info"][:, 0],
+            rest_frames=obs[:, 0],
+            law=self._law_state.from_rows(obs[:, 1:], n),
         )
 
     def _history_of(self, context) -> np.ndarray:
