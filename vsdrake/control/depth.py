@@ -210,7 +210,8 @@ def plane_rls_update(info, theta_hat, x_prev, zeta_prev, x_n, V_prev, dt, sigma,
     """
     R, p = exp_twists(V_prev, dt)
     th = _lead(theta_hat)
-    m = np.concatenate([x_prev, np.ones(x_prev.shape[:-1] + (1,))], axis=-1)
+    m = np.empty(x_prev.shape[:-1] + (3,))
+    m[..., :2], m[..., 2] = x_prev, 1.0
     P = (zeta_prev / th[..., None])[..., None] * m
     Q = (P - p[..., None, :]) @ R  # rows: R^T (P_j - p)
     dQ = -(P @ R) / th[..., None, None]
@@ -749,12 +750,16 @@ class PlaneLaw(DepthLaw):
         if not np.any(ready):
             return rls_info, theta_hat
         sigma = frame.sigma if self.noisy else np.full_like(frame.sigma, self.exact_fit_std)
-        x_prev = np.where(ready[:, None, None], state.x_prev, x_n)
-        z_prev = np.where(ready[:, None], state.zeta, 1.0)
+        every = ready.all()  # (after the first frame; then no row needs a stand-in)
+        x_prev = state.x_prev if every else np.where(ready[:, None, None], state.x_prev, x_n)
+        z_prev = state.zeta if every else np.where(ready[:, None], state.zeta, 1.0)
         info, th = plane_rls_update(rls_info, theta_hat, x_prev, z_prev, x_n, frame.V_prev,
                                     self.period_s, sigma)
         lo = np.max(zeta, axis=1) / self.gains.max_depth_m
-        th = np.clip(th, lo, np.maximum(lo, np.min(zeta, axis=1) / self.gains.min_depth_m))
+        hi = np.maximum(lo, np.min(zeta, axis=1) / self.gains.min_depth_m)
+        th = np.minimum(np.maximum(th, lo), hi)  # np.clip(th, lo, hi), fewer calls
+        if every:
+            return info, th
         return np.where(ready, info, rls_info), np.where(ready, th, theta_hat)
 
     def correct(self, model, state: PlaneState, frame: DepthFrame):
