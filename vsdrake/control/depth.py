@@ -167,8 +167,7 @@ def rotational_flow(x_n: np.ndarray, V: np.ndarray) -> np.ndarray:
     return out
 
 
-def plane_rls_update(info, theta_hat, x_prev, zeta_prev, x_n, V_prev, dt, sigma,
-                     forget_s=30.0):
+def plane_rls_update(info, theta_hat, x_prev, zeta_prev, x_n, V_prev, dt, sigma, forget_s=30.0):
     """One frame of the recursive least-squares estimate of ``theta = 1/d_i`` (plane law
     under image noise).
 
@@ -249,8 +248,9 @@ def ratio_noise_var(x_n: np.ndarray, sigma, factor: float = 2.0):
     return (factor * _lead(sigma) / np.maximum(r, 1e-9)) ** 2
 
 
-def filter_depth_ratios(zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, dt, sigma,
-                        rate_noise: float = 0.05):
+def filter_depth_ratios(
+    zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, dt, sigma, rate_noise: float = 0.05
+):
     """One step of the Kalman filter of the depth ratios in ``log zeta`` (plane law, noise).
 
     Parameters
@@ -308,8 +308,11 @@ def filter_depth_ratios(zeta_prev, var_prev, zeta_meas, x_n, V_prev, theta_hat, 
     Z = prev / _lead(theta_hat)[..., None]
     dlog = -v[..., 2:3] / Z - (x_n[..., 1] * w[..., 0:1] - x_n[..., 0] * w[..., 1:2])
     log_pred = np.log(prev) + dt * dlog
-    q = rate_noise * dt * (np.linalg.norm(v, axis=-1) * np.max(1.0 / Z, axis=-1)
-                           + np.linalg.norm(w, axis=-1))
+    q = (
+        rate_noise
+        * dt
+        * (np.linalg.norm(v, axis=-1) * np.max(1.0 / Z, axis=-1) + np.linalg.norm(w, axis=-1))
+    )
     var_pred = _lead(var_prev) + q * q + 1e-12
     gain = np.where(have_meas, var_pred / (var_pred + np.where(have_meas, R, 1.0)), 0.0)
     log_z = log_pred + gain[..., None] * (np.log(meas) - log_pred)
@@ -450,8 +453,9 @@ def point_predict(rho_hat, s_hat, innovation, x_n, V, dt, gains: ObserverGains):
     """
     V = np.asarray(V, dtype=float)
     a = translational_regressor(x_n, V)
-    s_next = s_hat + dt * (rho_hat[..., None] * a + rotational_flow(x_n, V)
-                           + gains.k_s * innovation)
+    s_next = s_hat + dt * (
+        rho_hat[..., None] * a + rotational_flow(x_n, V) + gains.k_s * innovation
+    )
     Z = 1.0 / rho_hat
     dZ = -V[..., 5:6] - (x_n[..., 1] * V[..., 0:1] - x_n[..., 0] * V[..., 1:2]) * Z
     Z = np.clip(Z + dt * dZ, gains.min_depth_m, gains.max_depth_m)
@@ -526,7 +530,7 @@ class LawState:
         for name, shape in cls.per_task.items():
             size = _per_task_size(shape, num_points)
             dims = tuple(num_points if d == "N" else d for d in shape)
-            out[name] = rows[:, i: i + size].reshape((len(rows),) + dims)
+            out[name] = rows[:, i : i + size].reshape((len(rows),) + dims)
             i += size
         return cls(**out)
 
@@ -554,8 +558,13 @@ class PlaneState(LawState):
         Information of the least-squares estimate of ``theta`` [m^2].
     """
 
-    per_task: ClassVar[dict[str, tuple]] = {"theta_hat": (), "zeta": ("N",), "zeta_var": (),
-                                            "x_prev": ("N", 2), "rls_info": ()}
+    per_task: ClassVar[dict[str, tuple]] = {
+        "theta_hat": (),
+        "zeta": ("N",),
+        "zeta_var": (),
+        "x_prev": ("N", 2),
+        "rls_info": (),
+    }
 
     theta_hat: np.ndarray
     zeta: np.ndarray
@@ -711,17 +720,27 @@ class PlaneLaw(DepthLaw):
     name = "plane"
     state_type = PlaneState
 
-    def __init__(self, gains: ObserverGains, period_s: float, distance_guess_m: float,
-                 noisy: bool, exact_fit_std: float = 1e-5):
+    def __init__(
+        self,
+        gains: ObserverGains,
+        period_s: float,
+        distance_guess_m: float,
+        noisy: bool,
+        exact_fit_std: float = 1e-5,
+    ):
         self.gains, self.period_s = gains, float(period_s)
         self.distance_guess_m, self.noisy = float(distance_guess_m), bool(noisy)
         self.exact_fit_std = float(exact_fit_std)
 
     def initial_state(self, model) -> PlaneState:
         d, M, n = self.distance_guess_m, model.num_tasks, model.num_points
-        return PlaneState(theta_hat=np.full(M, 1.0 / d), zeta=np.full((M, n), np.nan),
-                          zeta_var=np.zeros(M), x_prev=np.full((M, n, 2), np.nan),
-                          rls_info=np.full(M, d * d))  # prior: theta = 1/d^, std 1/d^
+        return PlaneState(
+            theta_hat=np.full(M, 1.0 / d),
+            zeta=np.full((M, n), np.nan),
+            zeta_var=np.zeros(M),
+            x_prev=np.full((M, n, 2), np.nan),
+            rls_info=np.full(M, d * d),
+        )  # prior: theta = 1/d^, std 1/d^
 
     def _ratios(self, model, state: PlaneState, frame: DepthFrame):
         """``(zeta, zeta_var)`` (M, N), (M,) of the frame (module docstring); raises
@@ -732,13 +751,23 @@ class PlaneLaw(DepthLaw):
             bad = failed & ~(self.noisy & np.isfinite(state.zeta).all(axis=1))
             if bad.any():  # no ratios and nothing to predict them from: the task cannot go on
                 i = int(np.flatnonzero(bad)[0])
-                raise ValueError(FRAME_RATIO_FAULTS[int(why[i])]
-                                 + (f" (task {i} of the batch)" if len(bad) > 1 else ""))
+                raise ValueError(
+                    FRAME_RATIO_FAULTS[int(why[i])]
+                    + (f" (task {i} of the batch)" if len(bad) > 1 else "")
+                )
             zeta_meas[failed] = np.nan  # a noisy frame's homography is inconsistent: predict
         if not self.noisy:  # exact images: the measured ratios as they are
             return zeta_meas, state.zeta_var
-        return filter_depth_ratios(state.zeta, state.zeta_var, zeta_meas, frame.x_n,
-                                   frame.V_prev, state.theta_hat, self.period_s, frame.sigma)
+        return filter_depth_ratios(
+            state.zeta,
+            state.zeta_var,
+            zeta_meas,
+            frame.x_n,
+            frame.V_prev,
+            state.theta_hat,
+            self.period_s,
+            frame.sigma,
+        )
 
     def _theta(self, state: PlaneState, frame: DepthFrame, zeta: np.ndarray):
         """``(rls_info, theta_hat)`` (M,): recursive least squares on the frame-to-frame
@@ -753,8 +782,9 @@ class PlaneLaw(DepthLaw):
         every = ready.all()  # (after the first frame; then no row needs a stand-in)
         x_prev = state.x_prev if every else np.where(ready[:, None, None], state.x_prev, x_n)
         z_prev = state.zeta if every else np.where(ready[:, None], state.zeta, 1.0)
-        info, th = plane_rls_update(rls_info, theta_hat, x_prev, z_prev, x_n, frame.V_prev,
-                                    self.period_s, sigma)
+        info, th = plane_rls_update(
+            rls_info, theta_hat, x_prev, z_prev, x_n, frame.V_prev, self.period_s, sigma
+        )
         lo = np.max(zeta, axis=1) / self.gains.max_depth_m
         hi = np.maximum(lo, np.min(zeta, axis=1) / self.gains.min_depth_m)
         th = np.minimum(np.maximum(th, lo), hi)  # np.clip(th, lo, hi), fewer calls
@@ -769,9 +799,13 @@ class PlaneLaw(DepthLaw):
         M = len(frame.x_n)
         zeta, zeta_var = self._ratios(model, state, frame)
         rls_info, theta_hat = self._theta(state, frame, zeta)
-        new = PlaneState(theta_hat=np.asarray(theta_hat, dtype=float).reshape(M), zeta=zeta,
-                         zeta_var=np.asarray(zeta_var, dtype=float).reshape(M),
-                         x_prev=frame.x_n, rls_info=np.asarray(rls_info, dtype=float).reshape(M))
+        new = PlaneState(
+            theta_hat=np.asarray(theta_hat, dtype=float).reshape(M),
+            zeta=zeta,
+            zeta_var=np.asarray(zeta_var, dtype=float).reshape(M),
+            x_prev=frame.x_n,
+            rls_info=np.asarray(rls_info, dtype=float).reshape(M),
+        )
         return zeta / theta_hat[:, None], new
 
     def inverse_distance(self, state: PlaneState) -> np.ndarray:
@@ -790,26 +824,44 @@ class PlaneGradientLaw(PlaneLaw):
 
     def initial_state(self, model) -> PlaneGradientState:
         s = super().initial_state(model)
-        return PlaneGradientState(*(getattr(s, f.name) for f in fields(s)),
-                                  s_hat=model.m_initial[:, :, :2].copy())
+        return PlaneGradientState(
+            *(getattr(s, f.name) for f in fields(s)), s_hat=model.m_initial[:, :, :2].copy()
+        )
 
     def correct(self, model, state: PlaneGradientState, frame: DepthFrame):
         """``Z^ = zeta / theta^`` of the frame (:meth:`PlaneLaw.correct`), ``theta^``
         corrected with the innovation of the observer's image."""
         M = len(frame.x_n)
         zeta, _ = self._ratios(model, state, frame)
-        theta_hat, _ = plane_correct(state.theta_hat, state.s_hat, frame.x_n, zeta,
-                                     frame.V_prev, self.period_s, self.gains)
-        new = PlaneGradientState(np.asarray(theta_hat, dtype=float).reshape(M), zeta,
-                                 state.zeta_var, frame.x_n, state.rls_info, state.s_hat)
+        theta_hat, _ = plane_correct(
+            state.theta_hat, state.s_hat, frame.x_n, zeta, frame.V_prev, self.period_s, self.gains
+        )
+        new = PlaneGradientState(
+            np.asarray(theta_hat, dtype=float).reshape(M),
+            zeta,
+            state.zeta_var,
+            frame.x_n,
+            state.rls_info,
+            state.s_hat,
+        )
         return zeta / theta_hat[:, None], new
 
-    def predict(self, state: PlaneGradientState, x_n: np.ndarray,
-                V: np.ndarray) -> PlaneGradientState:
-        s_hat = plane_predict(state.theta_hat, state.s_hat, x_n - state.s_hat, x_n, state.zeta,
-                              V, self.period_s, self.gains)
-        return PlaneGradientState(state.theta_hat, state.zeta, state.zeta_var, state.x_prev,
-                                  state.rls_info, s_hat)
+    def predict(
+        self, state: PlaneGradientState, x_n: np.ndarray, V: np.ndarray
+    ) -> PlaneGradientState:
+        s_hat = plane_predict(
+            state.theta_hat,
+            state.s_hat,
+            x_n - state.s_hat,
+            x_n,
+            state.zeta,
+            V,
+            self.period_s,
+            self.gains,
+        )
+        return PlaneGradientState(
+            state.theta_hat, state.zeta, state.zeta_var, state.x_prev, state.rls_info, s_hat
+        )
 
 
 class PointLaw(DepthLaw):
@@ -834,17 +886,20 @@ class PointLaw(DepthLaw):
         self.distance_guess_m = float(distance_guess_m)
 
     def initial_state(self, model) -> PointState:
-        return PointState(rho_hat=model._c_initial / self.distance_guess_m,
-                          s_hat=model.m_initial[:, :, :2].copy())
+        return PointState(
+            rho_hat=model._c_initial / self.distance_guess_m, s_hat=model.m_initial[:, :, :2].copy()
+        )
 
     def correct(self, model, state: PointState, frame: DepthFrame):
-        rho_hat, _ = point_correct(state.rho_hat, state.s_hat, frame.x_n, frame.V_prev,
-                                   self.period_s, self.gains)
+        rho_hat, _ = point_correct(
+            state.rho_hat, state.s_hat, frame.x_n, frame.V_prev, self.period_s, self.gains
+        )
         return 1.0 / rho_hat, PointState(rho_hat, state.s_hat)
 
     def predict(self, state: PointState, x_n: np.ndarray, V: np.ndarray) -> PointState:
-        rho_hat, s_hat = point_predict(state.rho_hat, state.s_hat, x_n - state.s_hat, x_n, V,
-                                       self.period_s, self.gains)
+        rho_hat, s_hat = point_predict(
+            state.rho_hat, state.s_hat, x_n - state.s_hat, x_n, V, self.period_s, self.gains
+        )
         return PointState(rho_hat, s_hat)
 
 
@@ -883,9 +938,16 @@ class ConstantDepthLaw(DepthLaw):
 DEPTH_LAWS = {law.name: law for law in (PlaneLaw, PointLaw, TrueDepthLaw, ConstantDepthLaw)}
 
 
-def make_depth_law(mode: str, *, gains: ObserverGains, period_s: float, distance_guess_m: float,
-                   noise_std: float, theta_estimator: str = "least_squares",
-                   exact_fit_std: float = 1e-5) -> DepthLaw:
+def make_depth_law(
+    mode: str,
+    *,
+    gains: ObserverGains,
+    period_s: float,
+    distance_guess_m: float,
+    noise_std: float,
+    theta_estimator: str = "least_squares",
+    exact_fit_std: float = 1e-5,
+) -> DepthLaw:
     """The depth law of a ``depth_mode``.
 
     Parameters

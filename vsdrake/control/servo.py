@@ -168,8 +168,9 @@ class ControllerConfig:
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"ControllerConfig.{key} must be a positive number, got {value}")
         if self.theta_estimator not in THETA_ESTIMATORS:
-            raise ValueError(f"theta_estimator must be one of {THETA_ESTIMATORS}, "
-                             f"got {self.theta_estimator!r}")
+            raise ValueError(
+                f"theta_estimator must be one of {THETA_ESTIMATORS}, got {self.theta_estimator!r}"
+            )
         if self.depth_mode not in DEPTH_MODES:
             raise ValueError(f"depth_mode must be one of {DEPTH_MODES}, got {self.depth_mode!r}")
         if not (np.isfinite(self.noise_std) and self.noise_std >= 0.0):
@@ -178,7 +179,8 @@ class ControllerConfig:
             raise ValueError("ControllerConfig.settle_sigma and min_gain must be > 0")
         if not (np.isfinite(self.barrier_level) and self.barrier_level >= 0.0):
             raise ValueError(
-                f"ControllerConfig.barrier_level must be >= 0, got {self.barrier_level}")
+                f"ControllerConfig.barrier_level must be >= 0, got {self.barrier_level}"
+            )
         if self.damping < 0.0 or self.rcond < 0.0:
             raise ValueError("ControllerConfig.damping and rcond must be >= 0")
 
@@ -258,8 +260,14 @@ class ServoModel:
             unbounded = np.array([[-np.inf, np.inf]] * 2)
             M = len(_rows(self.p_initial, (n, 2)))
             object.__setattr__(self, "image_bounds", np.broadcast_to(unbounded, (M, 2, 2)))
-        for name, shape in (("K", (3, 3)), ("p_initial", (n, 2)), ("m_initial", (n, 3)),
-                            ("n_i", (3,)), ("zeta_desired", (n,)), ("image_bounds", (2, 2))):
+        for name, shape in (
+            ("K", (3, 3)),
+            ("p_initial", (n, 2)),
+            ("m_initial", (n, 3)),
+            ("n_i", (3,)),
+            ("zeta_desired", (n,)),
+            ("image_bounds", (2, 2)),
+        ):
             object.__setattr__(self, name, _rows(getattr(self, name), shape))
         c = np.einsum("mnk,mk->mn", self.m_initial, self.n_i)
         if not np.all(c > 0.0):
@@ -274,8 +282,7 @@ class ServoModel:
         if self.num_points == 4:
             basis, ok = four_point_basis_batch(self.m_initial)
             if not ok.all():
-                raise ValueError("image: three collinear or repeated points (target seen "
-                                 "edge-on)")
+                raise ValueError("image: three collinear or repeated points (target seen edge-on)")
             basis_inv = np.linalg.inv(basis)
         object.__setattr__(self, "_basis_inv", basis_inv)
 
@@ -335,8 +342,9 @@ class ServoModel:
         object.__setattr__(out, "_c_initial", self._c_initial[idx])
         object.__setattr__(out, "_k", tuple(k[idx] for k in self._k))
         object.__setattr__(out, "_k3", tuple(k[idx] for k in self._k3))
-        object.__setattr__(out, "_basis_inv",
-                           None if self._basis_inv is None else self._basis_inv[idx])
+        object.__setattr__(
+            out, "_basis_inv", None if self._basis_inv is None else self._basis_inv[idx]
+        )
         return out
 
     @classmethod
@@ -352,7 +360,11 @@ class ServoModel:
         p_initial = np.asarray(p_initial, dtype=float)
         m = np.column_stack([normalize(K, p_initial), np.ones(len(p_initial))])
         return cls(
-            np.asarray(K, float), p_initial, m, np.asarray(n_i, float), depth_ratios(H_if, m, n_i),
+            np.asarray(K, float),
+            p_initial,
+            m,
+            np.asarray(n_i, float),
+            depth_ratios(H_if, m, n_i),
             None if image_bounds is None else np.asarray(image_bounds, float),
         )
 
@@ -384,8 +396,13 @@ class ServoState:
 
     def take(self, idx) -> ServoState:
         """The tasks ``idx`` (indices or a boolean mask)."""
-        return ServoState(self.V_WC_C[idx], self.time_scale[idx], self.depth_estimate[idx],
-                          self.rest_frames[idx], self.law.take(idx))
+        return ServoState(
+            self.V_WC_C[idx],
+            self.time_scale[idx],
+            self.depth_estimate[idx],
+            self.rest_frames[idx],
+            self.law.take(idx),
+        )
 
     def put(self, idx, part: ServoState) -> ServoState:
         """A copy with the tasks ``idx`` replaced by those of ``part``."""
@@ -423,8 +440,11 @@ def averaging_gain(config: ControllerConfig, rest_frames):
     least ``min_gain``."""
     k = config.gain
     n = np.asarray(rest_frames, dtype=float) - round(config.settle_hold_s / config.period_s)
-    g = np.where(n <= 0.0, k, np.maximum(min(config.min_gain, k),
-                                         k / (1.0 + np.maximum(n, 0.0) * k * config.period_s)))
+    g = np.where(
+        n <= 0.0,
+        k,
+        np.maximum(min(config.min_gain, k), k / (1.0 + np.maximum(n, 0.0) * k * config.period_s)),
+    )
     return float(g) if g.ndim == 0 else g
 
 
@@ -436,8 +456,9 @@ def _rest_frames(config, sigma, state, error, xd_dot, model) -> np.ndarray:
     level = config.settle_sigma * sigma
     e = np.max(np.abs(error_n), axis=(1, 2))
     counting = (sigma > 0.0) & (state.time_scale >= 1.0) & np.all(xd_dot == 0.0, axis=1)
-    rest = np.where(e < level, state.rest_frames + 1.0,
-                    np.where(e > 2.0 * level, 0.0, state.rest_frames))
+    rest = np.where(
+        e < level, state.rest_frames + 1.0, np.where(e > 2.0 * level, 0.0, state.rest_frames)
+    )
     return np.where(counting, rest, 0.0)
 
 
@@ -445,12 +466,15 @@ def _present(model, x, x_n, Z, latency: LatencyInput, T: float):
     """``(x, x_n, Z)`` predicted from the images' capture to now over the commands since
     (tasks whose age is 0 unchanged)."""
     delayed = latency.image_age > 0.0
-    durations = commanded_window(np.where(delayed, latency.image_age, 0.0), T,
-                                 latency.history.shape[1])
+    durations = commanded_window(
+        np.where(delayed, latency.image_age, 0.0), T, latency.history.shape[1]
+    )
     x_now, Z_now = predict_features(model.K, x, Z, latency.history, durations)
     if not np.isfinite(x_now).all():
-        raise ValueError("controller: a point is predicted at or behind the camera over the "
-                         f"images' delay of {np.max(latency.image_age):.3f} s")
+        raise ValueError(
+            "controller: a point is predicted at or behind the camera over the "
+            f"images' delay of {np.max(latency.image_age):.3f} s"
+        )
     keep = ~delayed
     x_now[keep], Z_now[keep] = x[keep], Z[keep]
     return x_now, model.normalize(x_now.reshape(x_n.shape)), Z_now
@@ -475,8 +499,10 @@ def _keep_inside(J, V, box, config):
     V = V.copy()
     W = bar.project_into_box(J[bad], V[bad], box[0][bad], box[1][bad])
     n = np.maximum(np.sqrt((W.reshape(-1, 2, 3) ** 2).sum(axis=-1)), 1e-300)
-    scale = np.minimum(1.0, np.minimum(config.max_angular_speed_radps / n[:, 0],
-                                       config.max_linear_speed_mps / n[:, 1]))
+    scale = np.minimum(
+        1.0,
+        np.minimum(config.max_angular_speed_radps / n[:, 0], config.max_linear_speed_mps / n[:, 1]),
+    )
     V[bad] = W * scale[:, None]
     return V
 
@@ -533,16 +559,16 @@ def servo_step(
     delayed = latency is not None and bool(np.any(latency.image_age > 0.0))
     V_prev = latency.twist_between_images(T) if delayed else state.V_WC_C
     law = config.depth_law
-    Z, corrected = law.correct(model, state.law, dep.DepthFrame(p, x_n, V_prev, sigma,
-                                                                depth_true))
+    Z, corrected = law.correct(model, state.law, dep.DepthFrame(p, x_n, V_prev, sigma, depth_true))
     x_now, xn_now, Z_now = _present(model, x, x_n, Z, latency, T) if delayed else (x, x_n, Z)
     error = x_d - x_now
     if not config.feedforward:
         xd_dot = np.zeros_like(x)
     rest = _rest_frames(config, sigma, state, error, xd_dot, model)
     J = model.interaction(xn_now, Z_now)
-    V_fb, V_ff = _feedback_and_feedforward(config, J, error, xd_dot, rest,
-                                           law.inverse_distance(corrected), V_desired_scaled)
+    V_fb, V_ff = _feedback_and_feedforward(
+        config, J, error, xd_dot, rest, law.inverse_distance(corrected), V_desired_scaled
+    )
     V, beta = _commanded_twist(model, config, state, J, x_now, x_d, V_fb, V_ff)
     V_next = latency.twist_to_next_image(T, V) if delayed else V  # until the next image
     return ServoState(
@@ -597,8 +623,7 @@ def _feedback_and_feedforward(config, J, error, xd_dot, rest, theta_hat, V_desir
     M = len(error)
     ff = xd_dot
     noisy = config.noise_std > 0.0
-    if (noisy and theta_hat is not None and V_desired_scaled is not None
-            and config.feedforward):
+    if noisy and theta_hat is not None and V_desired_scaled is not None and config.feedforward:
         V_ref = np.asarray(V_desired_scaled, dtype=float).reshape(M, 6)
         V_ff = np.concatenate([V_ref[:, :3], V_ref[:, 3:] / theta_hat[:, None]], axis=1)
         moving = np.any(xd_dot != 0.0, axis=1)  # J^+ (J V) = V
@@ -612,8 +637,12 @@ def _feedback_and_feedforward(config, J, error, xd_dot, rest, theta_hat, V_desir
         # falls with it (the noise-driven twist stays below the prior either way)
         V_ff = pinv_solve(J, ff[:, :, None], config.rcond, config.damping)[:, :, 0]
         D = np.array([config.tracking_prior_rad] * 3 + [config.tracking_prior_m] * 3)
-        V_fb = k[:, None] * pinv_solve(J, error[:, :, None], config.rcond,
-                                       config.noise_std * k / config.gain, D)[:, :, 0]
+        V_fb = (
+            k[:, None]
+            * pinv_solve(J, error[:, :, None], config.rcond, config.noise_std * k / config.gain, D)[
+                :, :, 0
+            ]
+        )
         return V_fb, V_ff
     rhs = np.empty(error.shape + (2,))
     rhs[..., 0], rhs[..., 1] = error, ff

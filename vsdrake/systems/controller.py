@@ -85,8 +85,11 @@ class AdaptiveIBVSController(LeafSystem):
         self._obs = self.DeclareDiscreteState(BasicVector(self._pack_observer(s0)))
         self._depth = self.DeclareDiscreteState(BasicVector(s0.depth_estimate.ravel()))
         self._H = int(history_frames)
-        self._history = (self.DeclareDiscreteState(BasicVector(np.zeros(M * self._H * 6)))
-                         if self._H > 0 else None)
+        self._history = (
+            self.DeclareDiscreteState(BasicVector(np.zeros(M * self._H * 6)))
+            if self._H > 0
+            else None
+        )
         self._error = self.DeclareDiscreteState(BasicVector(np.zeros(M * 2 * n)))
         self._features = self.DeclareVectorInputPort("features", M * 2 * n)
         self._desired = self.DeclareVectorInputPort("features_desired", M * 2 * n)
@@ -130,13 +133,15 @@ class AdaptiveIBVSController(LeafSystem):
 
     def _latency(self, context) -> LatencyInput | None:
         """The images' age and the command history, when the delay is compensated."""
-        if (self._history is None or not self._config.delay_compensation
-                or not self._age.HasValue(context)):
+        if (
+            self._history is None
+            or not self._config.delay_compensation
+            or not self._age.HasValue(context)
+        ):
             return None
         age = np.asarray(self._age.Eval(context), dtype=float).copy()
         if not np.all(np.isfinite(age)) or np.any(age < 0.0):
-            raise ValueError(f"controller: image ages must be finite and >= 0, got "
-                             f"{age.tolist()}")
+            raise ValueError(f"controller: image ages must be finite and >= 0, got {age.tolist()}")
         return LatencyInput(self._history_of(context), age)
 
     def _remember(self, context, discrete_state, V: np.ndarray) -> None:
@@ -148,8 +153,11 @@ class AdaptiveIBVSController(LeafSystem):
 
     def _update(self, context, discrete_state):
         M = self._M
-        run = (self._active.Eval(context) > 0.5 if self._active.HasValue(context)
-               else np.ones(M, dtype=bool))
+        run = (
+            self._active.Eval(context) > 0.5
+            if self._active.HasValue(context)
+            else np.ones(M, dtype=bool)
+        )
         if not np.any(run):
             discrete_state.get_mutable_vector(self._V).SetZero()
             self._remember(context, discrete_state, np.zeros((M, 6)))
@@ -159,8 +167,7 @@ class AdaptiveIBVSController(LeafSystem):
         x_d = self._desired.Eval(context).reshape(M, -1)
         x_dot = self._desired_dot.Eval(context).reshape(M, -1)
         depth = self._true_depth.Eval(context).reshape(M, -1) if oracle else None
-        V_ff = (self._V_ff.Eval(context).reshape(M, 6) if self._V_ff.HasValue(context)
-                else None)
+        V_ff = self._V_ff.Eval(context).reshape(M, 6) if self._V_ff.HasValue(context) else None
         full, model = self._state(context), self._model
         state, latency = full, self._latency(context)
         everyone = bool(np.all(run))
@@ -172,8 +179,7 @@ class AdaptiveIBVSController(LeafSystem):
             V_ff = None if V_ff is None else V_ff[idx]
             if latency is not None:
                 latency = LatencyInput(latency.history[idx], latency.image_age[idx])
-        new = servo_step(model, self._config, state, x, x_d, x_dot, depth, V_ff,
-                         latency=latency)
+        new = servo_step(model, self._config, state, x, x_d, x_dot, depth, V_ff, latency=latency)
         error = x_d - x
         if not everyone:  # the running tasks' rows replaced; an ended task's twist is zero
             new = full.put(idx, new)
