@@ -18,11 +18,6 @@ from vsdrake.control.servo import (
 
 __all__ = ["AdaptiveIBVSController"]
 
-# the observer's state per task, packed in one discrete-state vector: (name, a, b) for a
-# field of a * N + b numbers per task
-_OBSERVER = (("theta_hat", 0, 1), ("rho_hat", 1, 0), ("s_hat", 2, 0), ("zeta", 1, 0),
-             ("zeta_var", 0, 1), ("rest_frames", 0, 1), ("x_prev", 2, 0), ("rls_info", 0, 1))
-
 
 class AdaptiveIBVSController(LeafSystem):
     """IBVS with on-line depth adaptation for M tasks, updated at the camera rate.
@@ -31,6 +26,10 @@ class AdaptiveIBVSController(LeafSystem):
     and holds the resulting commands in discrete state, output with
     ``DeclareStateOutputPort`` (no direct feedthrough: the visual loop has no algebraic loop).
     A task whose ``active`` input is 0 is frozen: its state is held and its twist is zero.
+    All of the controller's state is in the Context (discrete state, task-major): the twists,
+    the time scales, the depths, the history of commands and, in one vector, each task's
+    frames at rest and its depth law's state (:attr:`ControllerConfig.depth_law`, e.g.
+    :class:`~vsdrake.control.depth.PlaneState`, packed with its ``to_rows``).
 
     .. pydrake_system::
 
@@ -80,14 +79,17 @@ class AdaptiveIBVSController(LeafSystem):
         M, n = model.num_tasks, model.num_points
         self._M, self._n = M, n
         s0 = initial_state(model, config)
-        self._sizes = [(name, a * n + b) for name, a, b in _OBSERVER]
+        self._law_state = type(s0.law)  # the law's state, after rest_frames in self._obs
         self._V = self.DeclareDiscreteState(BasicVector(s0.V_WC_C.ravel()))
         self._beta = self.DeclareDiscreteState(BasicVector(s0.time_scale))
         self._obs = self.DeclareDiscreteState(BasicVector(self._pack_observer(s0)))
         self._depth = self.DeclareDiscreteState(BasicVector(s0.depth_estimate.ravel()))
         self._H = int(history_frames)
-        self._history = (self.DeclareDiscreteState(BasicVector(np.zeros(M * self._H * 6)))
-                         if self._H > 0 else None)
+        self._history = (
+            self.DeclareDiscreteState(BasicVector(np.zeros(M * self._H * 6)))
+            if self._H > 0
+            else None
+        )
         self._error = self.DeclareDiscreteState(BasicVector(np.zeros(M * 2 * n)))
         self._features = self.DeclareVectorInputPort("features", M * 2 * n)
         self._desired = self.DeclareVectorInputPort("features_desired", M * 2 * n)
@@ -111,28 +113,19 @@ class AdaptiveIBVSController(LeafSystem):
         return self._M
 
     def _pack_observer(self, s: ServoState) -> np.ndarray:
-        return np.concatenate([np.reshape(getattr(s, name), (self._M, -1))
-                               for name, _ in self._sizes], axis=1).ravel()
+        """``[rest_frames, law state]`` per task, task by task."""
+        rows = s.law.to_rows(self._M)
+        return np.concatenate([s.rest_frames.reshape(self._M, 1), rows], axis=1).ravel()
 
     def _state(self, context) -> ServoState:
         M, n = self._M, self._n
         obs = context.get_discrete_state(self._obs).value().reshape(M, -1)
-        parts, i = {}, 0
-        for name, size in self._sizes:
-            parts[name] = obs[:, i: i + size]
-            i += size
         return ServoState(
             V_WC_C=context.get_discrete_state(self._V).value().reshape(M, 6),
             time_scale=context.get_discrete_state(self._beta).value(),
-            theta_hat=parts["theta_hat"][:, 0],
-            rho_hat=parts["rho_hat"],
-            s_hat=parts["s_hat"].reshape(M, n, 2),
             depth_estimate=context.get_discrete_state(self._depth).value().reshape(M, n),
-            zeta=parts["zeta"],
-            zeta_var=parts["zeta_var"][:, 0],
-            rest_frames=parts["rest_frames"][:, 0],
-            x_prev=parts["x_prev"].reshape(M, n, 2),
-            rls_info=parts["rls_info"][:, 0],
+            rest_frames=obs[:, 0],
+            law=self._law_state.from_rows(obs[:, 1:], n),
         )
 
     def _history_of(self, context) -> np.ndarray:
@@ -140,13 +133,15 @@ class AdaptiveIBVSController(LeafSystem):
 
     def _latency(self, context) -> LatencyInput | None:
         """The images' age and the command history, when the delay is compensated."""
-        if (self._history is None or not self._config.delay_compensation
-                or not self._age.HasValue(context)):
+        if (
+            self._history is None
+            or not self._config.delay_compensation
+            or not self._age.HasValue(context)
+        ):
             return None
         age = np.asarray(self._age.Eval(context), dtype=float).copy()
         if not np.all(np.isfinite(age)) or np.any(age < 0.0):
-            raise ValueError(f"controller: image ages must be finite and >= 0, got "
-                             f"{age.tolist()}")
+            raise ValueError(f"controller: image ages must be finite and >= 0, got {age.tolist()}")
         return LatencyInput(self._history_of(context), age)
 
     def _remember(self, context, discrete_state, V: np.ndarray) -> None:
@@ -158,8 +153,11 @@ class AdaptiveIBVSController(LeafSystem):
 
     def _update(self, context, discrete_state):
         M = self._M
-        run = (self._active.Eval(context) > 0.5 if self._active.HasValue(context)
-               else np.ones(M, dtype=bool))
+        run = (
+            self._active.Eval(context) > 0.5
+            if self._active.HasValue(context)
+            else np.ones(M, dtype=bool)
+        )
         if not np.any(run):
             discrete_state.get_mutable_vector(self._V).SetZero()
             self._remember(context, discrete_state, np.zeros((M, 6)))
@@ -169,8 +167,7 @@ class AdaptiveIBVSController(LeafSystem):
         x_d = self._desired.Eval(context).reshape(M, -1)
         x_dot = self._desired_dot.Eval(context).reshape(M, -1)
         depth = self._true_depth.Eval(context).reshape(M, -1) if oracle else None
-        V_ff = (self._V_ff.Eval(context).reshape(M, 6) if self._V_ff.HasValue(context)
-                else None)
+        V_ff = self._V_ff.Eval(context).reshape(M, 6) if self._V_ff.HasValue(context) else None
         full, model = self._state(context), self._model
         state, latency = full, self._latency(context)
         everyone = bool(np.all(run))
@@ -182,8 +179,7 @@ class AdaptiveIBVSController(LeafSystem):
             V_ff = None if V_ff is None else V_ff[idx]
             if latency is not None:
                 latency = LatencyInput(latency.history[idx], latency.image_age[idx])
-        new = servo_step(model, self._config, state, x, x_d, x_dot, depth, V_ff,
-                         latency=latency)
+        new = servo_step(model, self._config, state, x, x_d, x_dot, depth, V_ff, latency=latency)
         error = x_d - x
         if not everyone:  # the running tasks' rows replaced; an ended task's twist is zero
             new = full.put(idx, new)
