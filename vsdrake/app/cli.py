@@ -26,9 +26,11 @@ from vsdrake.app.cli_noise import (
 )
 from vsdrake.app.cli_tools import (
     add_bench_parser,
+    add_camera_info_argument,
     add_figure_format_argument,
     add_report_parser,
     add_tasks_parser,
+    with_camera_info,
 )
 from vsdrake.app.detect import add_detect_parser
 from vsdrake.app.executors import LOG_FORMAT
@@ -211,6 +213,16 @@ def outputs_from_args(args) -> RunOutputs:
     )
 
 
+def load_run_tasks(args):
+    """The task file of ``run`` or ``sweep``, with ``--camera-info``'s camera if given
+    (:func:`~vsdrake.app.cli_tools.with_camera_info`)."""
+    suite = load_tasks(args.tasks)
+    if getattr(args, "camera_info", None) is not None:
+        check = getattr(args, "on_leave_image", "stop") != "continue"
+        suite = with_camera_info(suite, args.camera_info, check_image=check)
+    return suite
+
+
 def _refuse_views_outside_image(args, suite) -> None:
     """Refuse up front the tasks that start or end with points outside the image."""
     if getattr(args, "on_leave_image", "stop") != "continue":
@@ -311,7 +323,7 @@ def cmd_run(args) -> int:
         raise ValueError("--resume and --overwrite exclude each other (keep or drop the "
                          "results in the stream?)")
     check_run_outputs(args)
-    suite = load_tasks(args.tasks)
+    suite = load_run_tasks(args)
     print_unit_warnings(args, suite, "run")
     _refuse_views_outside_image(args, suite)
     config = config_from_args(args, args.method)
@@ -435,6 +447,7 @@ def add_run_parser(sub) -> None:
     cam.add_argument("--camera", choices=CAMERAS, default="pinhole",
                      help="pinhole: exact projection; rendered: Drake RgbdSensor images and a "
                           "disc detector (needs camera.pixel_size in the task file)")
+    add_camera_info_argument(cam)
     cam.add_argument("--save-frames", default=None, metavar="DIR",
                      help="write every --frame-every-th camera frame as a PNG with the detected "
                           "(+), exact (x) and reference (square) points (--camera rendered)")

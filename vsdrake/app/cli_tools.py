@@ -11,7 +11,8 @@ from vsdrake.app.options import EXIT_OK, OptionError
 from vsdrake.app.paths import OutputPathError, check_output_dir, check_output_file
 
 __all__ = ["add_tasks_parser", "add_report_parser", "add_bench_parser",
-           "add_figure_format_argument", "cmd_tasks", "cmd_report", "cmd_bench"]
+           "add_figure_format_argument", "add_camera_info_argument", "with_camera_info",
+           "cmd_tasks", "cmd_report", "cmd_bench"]
 
 
 def add_figure_format_argument(p: argparse.ArgumentParser) -> None:
@@ -198,6 +199,81 @@ def _camera_info_option(path: str):
         return load_camera_info(path)
     except CalibrationFileError as err:
         raise OptionError(f"--camera-info: {err}") from None
+
+
+#: The help of ``--camera-info`` on ``run`` and ``sweep``.
+CAMERA_INFO_RUN_HELP = (
+    "the camera of every task from a calibration file (ROS camera_info YAML, OpenCV YAML/JSON): "
+    "its K, image size (pixel_size 1) and lens replace the task file's camera and every "
+    "per-task camera; the task file's noise_px is kept (a calibration has no noise); a task "
+    "whose views do not fit the file's image is refused (exit 2)")
+
+
+def add_camera_info_argument(p) -> None:
+    """``--camera-info FILE`` of ``vsdrake run`` and ``vsdrake sweep``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser or argparse._ArgumentGroup
+        Where to add it.
+    """
+    p.add_argument("--camera-info", default=None, metavar="FILE", help=CAMERA_INFO_RUN_HELP)
+
+
+def with_camera_info(suite, path, check_image: bool = True):
+    """``suite`` with every task's camera that of the calibration file ``path``.
+
+    The file's K, image bounds (pixel_size 1) and lens replace the suite's camera and every
+    per-task override; each camera keeps its ``noise_px`` (a calibration holds none). The
+    suite is rebuilt, so every view is checked again (in front of the camera, no three points
+    collinear), and with ``check_image`` the initial and desired views must be inside the
+    file's image (:func:`~vsdrake.tasks.visibility.check_views_inside_image`).
+
+    Parameters
+    ----------
+    suite : vsdrake.tasks.TaskSuite
+        The tasks as read.
+    path : str or os.PathLike
+        The ``--camera-info`` file.
+    check_image : bool
+        Refuse tasks whose views leave the file's image (False: ``--on-leave-image
+        continue``).
+
+    Returns
+    -------
+    vsdrake.tasks.TaskSuite
+        The tasks with the file's camera; a per-task camera remains only where its noise_px
+        differs from the file camera's.
+
+    Raises
+    ------
+    OptionError
+        The file cannot be used, or a task does not fit it (the file and task named).
+    """
+    from dataclasses import replace
+
+    from vsdrake.tasks.model import TaskFileError
+    from vsdrake.tasks.visibility import check_views_inside_image
+
+    calibration = _camera_info_option(str(path))
+    camera = calibration.camera_model(noise_px=suite.camera.noise_px)
+    tasks = []
+    for task in suite.tasks:
+        own = task.camera
+        if own is not None and own.noise_px != camera.noise_px:
+            own = calibration.camera_model(noise_px=own.noise_px)
+        else:
+            own = None
+        tasks.append(replace(task, camera=own))
+    w, h = calibration.image_size
+    what = f"--camera-info {path} ({w}x{h} px)"
+    try:
+        out = replace(suite, camera=camera, tasks=tuple(tasks))
+        if check_image:
+            check_views_inside_image(out)
+    except (TaskFileError, ValueError) as err:
+        raise OptionError(f"{what}: the tasks do not fit this camera: {err}") from None
+    return out
 
 
 def cmd_tasks(args) -> int:

@@ -343,7 +343,6 @@ def cmd_sweep(args, cli) -> int:
     import sys
 
     from vsdrake.setup.config import METHODS
-    from vsdrake.tasks import load_tasks
 
     if (args.noise is None) == (args.noise_px is None):
         raise ValueError("give the noise grid as --noise-px P1,P2,... (pixels) or --noise "
@@ -365,7 +364,7 @@ def cmd_sweep(args, cli) -> int:
         within=_within(args.within),
         distortion_errors=_numbers(args.distortion_error, "--distortion-error"),
     )
-    suite = load_tasks(args.tasks)
+    suite = cli.load_run_tasks(args)
     ns = argparse.Namespace(**vars(args))
     ns.noise, ns.noise_px, ns.focal_error, ns.principal_point_error = None, None, 0.0, None
     ns.distortion_error = 0.0
@@ -428,6 +427,7 @@ def add_parser(sub, cli) -> None:
         "streamed to OUT/runs/*.jsonl, --resume runs only what is missing); OUT/sweep.md, "
         "sweep.json and sweep.png summarise them.")
     p.add_argument("--tasks", required=True, help="task file (JSON or YAML)")
+    cli.add_camera_info_argument(p)
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--methods", default="planned,classical",
                    help="comma-separated methods (default %(default)s)")
