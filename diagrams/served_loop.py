@@ -84,7 +84,7 @@ def _reference(builder, plan, meas, config):
     return None, ports
 
 
-def camera_outputs(builder, station, camera, points_O, period_s: float):
+def camera_outputs(builder, station, camera, points_O, period_s: float, board=None):
     """The features a controller reads from a station: the station's own (the ``features``
     stream), or detected in its ``color_image`` by a
     :class:`~vsdrake.systems.detector.DiscDetector` added to ``builder``.
@@ -102,6 +102,8 @@ def camera_outputs(builder, station, camera, points_O, period_s: float):
         The target's points (the discs).
     period_s : float
         The camera period (one detection per frame).
+    board : TargetBoard or None
+        The printed disc board (the detector's disc radius; None: the default board).
 
     Returns
     -------
@@ -113,7 +115,7 @@ def camera_outputs(builder, station, camera, points_O, period_s: float):
     if camera.pixel_size is None:
         raise ValueError("detecting in images needs the camera's pixel_size")
     P = np.asarray(points_O, dtype=float)
-    radius, _, _ = board_layout(P, TargetBoard())
+    radius, _, _ = board_layout(P, board or TargetBoard())
     bounds = (camera.raw_image_bounds if isinstance(camera, Measurements)
               else camera.image_bounds)
     detector = builder.AddNamedSystem("detector", DiscDetector(
@@ -126,7 +128,8 @@ def camera_outputs(builder, station, camera, points_O, period_s: float):
 def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np.ndarray,
                       plan: ImagePlan | None, decomposition: HomographyDecomposition,
                       config: ControllerConfig, *, lcm=None, channels: Channels | None = None,
-                      task_index: int = 0, watchdog_frames: int = 3) -> ServedLoop:
+                      task_index: int = 0, watchdog_frames: int = 3,
+                      board: TargetBoard | None = None) -> ServedLoop:
     """The controller's diagram around ``station`` (module docstring).
 
     Parameters
@@ -151,6 +154,9 @@ def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np
         The task's index in its file (in the status).
     watchdog_frames : int
         Control periods without a new image before the controller halts.
+    board : TargetBoard or None
+        The printed disc board (:func:`~vsdrake.setup.served.printed_board`; None: the
+        default board).
 
     Returns
     -------
@@ -160,7 +166,7 @@ def build_served_ibvs(station: Diagram, measurements: Measurements, points_O: np
     station = builder.AddNamedSystem("station", station)
     meas, T = measurements, config.period_s
     planner, reference = _reference(builder, plan, meas, config)
-    features, visible, detector = camera_outputs(builder, station, meas, points_O, T)
+    features, visible, detector = camera_outputs(builder, station, meas, points_O, T, board)
     if meas.distortion is not None:  # the station sends what its lens images: undistort
         undo = builder.AddNamedSystem("undistortion", FeatureUndistortion(
             meas.K, meas.distortion, len(points_O)))

@@ -31,7 +31,7 @@ class Lockstep:
     """The station process's diagram and the controller's diagram of one task on a memq bus,
     the station following the commands from t = 0."""
 
-    def __init__(self, suite, name, config=None, stream="features"):
+    def __init__(self, suite, name, config=None, stream="features", board=None):
         self.suite, self.task = suite, suite.task(name)
         self.config = config or RunConfig()
         self.prepared = prepare_task(suite, self.task, self.config)
@@ -62,6 +62,7 @@ class Lockstep:
             p.scenario.still_noise_std,
             p.plan,
             p.decomposition,
+            board,
         )
         self.loop = build_served_ibvs(
             make_station(sc, hardware=True, lcm=self.lcm),
@@ -71,6 +72,7 @@ class Lockstep:
             p.decomposition,
             c,
             lcm=self.lcm,
+            board=board,
         )
         self.csim = Simulator(self.loop.diagram)
         self.cctx = self.csim.get_mutable_context()

@@ -27,7 +27,7 @@ def _station_config(session, stream: str):
                          session.settings.channels)
 
 
-def _camera_view(session, stream: str, camera):
+def _camera_view(session, stream: str, camera, board=None):
     """The station's view with the detector (images): what the still views are taken from."""
     from pydrake.systems.framework import DiagramBuilder
 
@@ -39,7 +39,7 @@ def _camera_view(session, stream: str, camera):
     station = builder.AddNamedSystem("station", make_station(config, hardware=True,
                                                              lcm=session.lcm))
     features, visible, _ = camera_outputs(builder, station, camera, session.suite.points_O,
-                                          config.period_s)
+                                          config.period_s, board)
     builder.ExportOutput(features, "features")
     builder.ExportOutput(visible, "visible")
     if station.HasOutputPort("color_image"):
@@ -77,11 +77,11 @@ def _still(driver: CameraDriver, diagram, frames: int, after: float, label: str,
     return np.mean(images, axis=0).reshape(-1, 2), radius
 
 
-def _views(session, index: int, task, stream: str, t_ready: float):
+def _views(session, index: int, task, stream: str, t_ready: float, board=None):
     """The initial and auxiliary still views (the auxiliary move and back asked for)."""
     camera = session.suite.camera_for(task)
     frames = session.settings.config.still_frames
-    driver, diagram = _camera_view(session, stream, camera)
+    driver, diagram = _camera_view(session, stream, camera, board)
     timeout = max(5.0, 3.0 * frames * driver.T)
     p_initial, r0 = _still(driver, diagram, frames, t_ready, "initial", task.name, timeout)
     offset = np.asarray(task.auxiliary_offset_C, dtype=float)
@@ -98,7 +98,7 @@ def _views(session, index: int, task, stream: str, t_ready: float):
 def serve_task(session, index: int, task) -> dict:
     """Run one task with the station; its outcome (``name``, ``status``, ``message``, and
     ``fatal`` when the session cannot go on)."""
-    from vsdrake.setup.served import prepare_served_task
+    from vsdrake.setup.served import prepare_served_task, printed_board
 
     s = session.settings
     try:
@@ -118,9 +118,11 @@ def serve_task(session, index: int, task) -> dict:
         session.end_task(index, "error", message, 0.0)
         return {"name": task.name, "status": "error", "message": message, "fatal": True}
     try:
-        p_initial, p_aux, radius = _views(session, index, task, stream, reply.get("t_s"))
+        # the discs the station renders (a features stream has no detector here)
+        board = printed_board(session.suite, task) if stream == "images" else None
+        p_initial, p_aux, radius = _views(session, index, task, stream, reply.get("t_s"), board)
         served = prepare_served_task(session.suite, task, s.config, p_initial, p_aux,
-                                     feature_radius=radius)
+                                     feature_radius=radius, board=board)
     except ValueError as err:
         status = session.end_task(index, "error", f"{type(err).__name__}: {err}", 0.0)
         return {"name": task.name, "status": status, "message": str(err)}
@@ -137,7 +139,8 @@ def _servo_loop(session, served, stream: str):
     loop = build_served_ibvs(station, served.measurements, session.suite.points_O, served.plan,
                              served.decomposition, served.controller, lcm=session.lcm,
                              channels=session.settings.channels, task_index=session._task_index,
-                             watchdog_frames=session.settings.watchdog_frames)
+                             watchdog_frames=session.settings.watchdog_frames,
+                             board=served.board)
     driver = CameraDriver(session, loop.diagram, loop.systems["station"], loop.period_s, stream)
     term = loop.systems["termination"]
     term.configure(term.GetMyMutableContextFromRoot(driver.context), served_stop_rule(served))

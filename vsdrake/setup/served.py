@@ -16,6 +16,9 @@ From a task file:
   (:func:`~vsdrake.setup.planning.plan_measurements`).
 
 No pose of the initial view, depth or true intrinsics is read (:func:`prepare_served_task`).
+The one other thing taken from the task file is the printed target: the disc board fitted to
+the task (:func:`printed_board`), the board ``vsdrake run`` and ``vsdrake station`` render, so
+that the detector's disc radius (its perspective-bias correction) is that of the discs seen.
 """
 
 from __future__ import annotations
@@ -42,7 +45,8 @@ from vsdrake.tasks import Task, TaskSuite
 from vsdrake.tasks.scenario import Measurements
 from vsdrake.vision.decomposition import HomographyDecomposition
 
-__all__ = ["ServedTask", "desired_image", "prepare_served_task", "served_stop_rule"]
+__all__ = ["ServedTask", "desired_image", "printed_board", "prepare_served_task",
+           "served_stop_rule"]
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,8 @@ class ServedTask:
         The plan (None: classical IBVS).
     decomposition : HomographyDecomposition
         The homography decomposition the depth model starts from.
+    board : TargetBoard or None
+        The printed disc board (:func:`printed_board`; None: the default board).
     """
 
     task: Task
@@ -74,6 +80,7 @@ class ServedTask:
     still_noise_std: float
     plan: ImagePlan | None
     decomposition: HomographyDecomposition
+    board: object | None = None
 
     @property
     def name(self) -> str:
@@ -127,8 +134,43 @@ def _undistorted(p: np.ndarray, suite: TaskSuite, task: Task, config: RunConfig)
     return distortion.undistort_pixels(p, K, believed_distortion(suite, task, config))
 
 
+def printed_board(suite: TaskSuite, task: Task):
+    """The disc board printed for ``task``: the one the simulated loop and the simulated
+    station render (:func:`~vsdrake.setup.disc_board.fitted_board` of the task's true
+    initial, desired and auxiliary views, as :func:`~vsdrake.setup.prepare.prepare_task`).
+
+    Like the target's points, the printed target is what a real controller is given: here
+    it is the task file's.
+
+    Parameters
+    ----------
+    suite : TaskSuite
+        The task file (camera, target).
+    task : Task
+        The task.
+
+    Returns
+    -------
+    vsdrake.diagrams.target_geometry.TargetBoard or None
+        The board; None for an AprilTag target or a camera without ``pixel_size`` (no image
+        to fit the discs to: the default board).
+
+    Raises
+    ------
+    ValueError
+        No disc board fits the task (:class:`~vsdrake.setup.disc_board.DiscBoardError`).
+    """
+    from vsdrake.setup.disc_board import fitted_board
+    from vsdrake.tasks.scenario import scenario_from_task
+
+    pixel_size = suite.camera_for(task).pixel_size
+    if suite.tag is not None or pixel_size is None:
+        return None
+    return fitted_board(scenario_from_task(suite, task), pixel_size, task.auxiliary_offset_C)
+
+
 def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initial, p_auxiliary,
-                        *, feature_radius: float = 0.0) -> ServedTask:
+                        *, feature_radius: float = 0.0, board=None) -> ServedTask:
     """Plan one task from the still images the camera stream gave.
 
     Parameters
@@ -144,6 +186,9 @@ def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initi
         images them).
     feature_radius : float
         The largest marker radius seen in the images (K's units; 0 for points).
+    board : TargetBoard or None
+        The printed disc board the detector sees (:func:`printed_board`; None: the default
+        board, or no detector).
 
     Returns
     -------
@@ -180,7 +225,7 @@ def prepare_served_task(suite: TaskSuite, task: Task, config: RunConfig, p_initi
             safety_margin=config.safety_margin)
     else:
         plan, decomposition = None, decompose_measurements(meas, still)
-    return ServedTask(task, config, controller, meas, still, plan, decomposition)
+    return ServedTask(task, config, controller, meas, still, plan, decomposition, board)
 
 
 def served_stop_rule(served: ServedTask) -> TerminationParams:
