@@ -252,6 +252,9 @@ class ArmChecks:
     sight_radius_m : if not None, the lines of sight from the camera to the target points
         must keep the arm's links out of the cone to a disc of this radius [m] (the rendered
         camera's discs: a hidden disc is a lost target); None: not checked.
+    sight_margin_rad : the clear border the disc detector needs around each disc, as an angle
+        [rad] (its pixel margin over the focal length in pixels): the cone's radius at a disc
+        ``L`` metres from the camera is ``sight_radius_m + sight_margin_rad * L``.
     """
 
     position_tolerance_m: float = 1e-4
@@ -265,6 +268,7 @@ class ArmChecks:
     table_size_m: float = 2.0
     camera_size_m: tuple = (0.05, 0.04, 0.04)
     sight_radius_m: float | None = None
+    sight_margin_rad: float = 0.0
 
     def __post_init__(self):
         for key in (
@@ -276,7 +280,8 @@ class ArmChecks:
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0.0):
                 raise ValueError(f"ArmChecks.{key}: must be > 0, got {value!r}")
-        for key in ("joint_limit_margin_rad", "min_manipulability", "clearance_m"):
+        for key in ("joint_limit_margin_rad", "min_manipulability", "clearance_m",
+                    "sight_margin_rad"):
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0.0):
                 raise ValueError(f"ArmChecks.{key}: must be >= 0, got {value!r}")

@@ -53,8 +53,15 @@ The rules (thresholds in :class:`~vsdrake.diagrams.arm_description.ArmChecks`):
   checked samples, so no contact can hide between samples.
 
 * **occlusion** (only with ``sight_radius_m``, set for the rendered camera to the discs'
-  radius): at every given sample no link may come into the cone from the camera to a
-  target disc, where it would hide the disc from the detector.
+  radius): at every checked sample (the refined ones too: a link sweeps through a line of
+  sight between two given samples, 0.2 s apart on a typical plan, unseen by them) no link
+  may come into the cone from the camera to a target disc, where it would hide the disc
+  from the detector, widened by
+  ``sight_margin_rad``: the detector needs a clear border of a few pixels around each disc
+  (a link that grazes a disc's rim joins or bites its blob, and the disc is lost), so the
+  rendered camera's check keeps :data:`~vsdrake.setup.disc_board.DISC_BORDER_MARGIN_PX`
+  over the focal length in pixels of angle around each disc, ``sight_margin_rad * L``
+  metres at a disc ``L`` metres away.
 
 The initial pose must be reachable (the plant starts there). The desired pose is refused
 for reach when Drake's IK finds no solution and no candidate path reaches it either (the IK
@@ -363,16 +370,18 @@ def _sample_failure(
                 ),
                 {"distance_m": d, "pair": [a, b], "p_WC": X[:3, 3].tolist()},
             )
-    if checks.sight_radius_m is not None and where.fraction >= 1.0:
-        blocked = arm.sight_blocked(q, X, checks.sight_radius_m)
+    if checks.sight_radius_m is not None:  # every checked sample, the refined ones too
+        blocked = arm.sight_blocked(q, X, checks.sight_radius_m, checks.sight_margin_rad)
         if blocked is not None:
             j, link, depth = blocked
+            border = (f" and {1e3 * checks.sight_margin_rad:.3g} mrad of clear border around it"
+                      if checks.sight_margin_rad > 0.0 else "")
             return (
                 "occlusion",
                 (
                     f"{link} hides target point {j} from the camera at {where.label} (camera at "
                     f"p_W = {p} m), {depth:.3g} m in front of the camera (the line of sight to the "
-                    f"point must keep its {checks.sight_radius_m:g} m disc clear)"
+                    f"point must keep its {checks.sight_radius_m:g} m disc{border} clear)"
                 ),
                 {"point": j, "link": link, "depth_m": depth, "p_WC": X[:3, 3].tolist()},
             )
@@ -429,8 +438,9 @@ def check_camera_path(
     (the controller's solve, joint limits shrunk by the margin, null-space centering for a
     redundant arm); intervals where a point of the arm would move more than
     ``max_point_step_m`` are refined by geodesic interpolation. At every checked sample:
-    reached (else reach or joint limit), manipulability (singularity) and clearance
-    (collision), the rules of this module's docstring.
+    reached (else reach or joint limit), manipulability (singularity), clearance
+    (collision) and, with ``sight_radius_m``, the lines of sight (occlusion), the rules of
+    this module's docstring.
 
     Parameters
     ----------

@@ -264,12 +264,15 @@ class ArmModel:
             self._pose_cache = (key, poses)
         return self._pose_cache[1]
 
-    def sight_blocked(self, q: np.ndarray, X_WC: np.ndarray, radius: float):
+    def sight_blocked(self, q: np.ndarray, X_WC: np.ndarray, radius: float,
+                      margin_rad: float = 0.0):
         """The first target point an arm link hides from the camera at ``q``, or None.
 
         The line of sight from the camera origin to each target point (``scene``) must keep a
-        distance to the arm's links that grows from 0 at the camera to ``radius`` [m] at the
-        point (the cone of rays to a disc of that radius), checked every 5 mm.
+        distance to the arm's links that grows from 0 at the camera to ``radius + margin_rad
+        * L`` [m] at the point ``L`` metres away (the cone of rays to a disc of that radius
+        with the detector's clear border around it, ``margin_rad`` of angle), checked every
+        5 mm.
 
         Returns
         -------
@@ -285,15 +288,16 @@ class ArmModel:
         P = (sc.X_WO[:3, :3] @ np.asarray(sc.points_O, dtype=float).T).T + sc.X_WO[:3, 3]
         for j, p in enumerate(P):
             length = float(np.linalg.norm(p - c))
+            reach = radius + margin_rad * length
             for s in np.arange(0.005, length - 0.005, 0.005) / length:
                 x = c + s * (p - c)
                 try:
-                    near = query.ComputeSignedDistanceToPoint(x, s * radius + 1e-9)
+                    near = query.ComputeSignedDistanceToPoint(x, s * reach + 1e-9)
                 except RuntimeError:  # shapes without point distance (meshes): not checked
                     return None
                 for d in near:
                     body = self.plant.GetBodyFromFrameId(inspector.GetFrameId(d.id_G))
-                    if body.model_instance() == self.model and d.distance < s * radius:
+                    if body.model_instance() == self.model and d.distance < s * reach:
                         return j, inspector.GetName(d.id_G), s * length
         return None
 

@@ -59,9 +59,33 @@ def arm_config_for(suite: TaskSuite, config: RunConfig) -> ArmConfig:
     if config.camera == "rendered" and arm.checks.sight_radius_m is None:
         from vsdrake.diagrams.target_geometry import board_layout
 
-        sight = replace(arm.checks, sight_radius_m=board_layout(suite.points_O)[0])
+        sight = replace(arm.checks, sight_radius_m=board_layout(suite.points_O)[0],
+                        sight_margin_rad=arm.checks.sight_margin_rad or sight_margin_rad(suite))
         arm = replace(arm, checks=sight)
     return arm
+
+
+def sight_margin_rad(suite: TaskSuite) -> float:
+    """The clear border the disc detector needs around each disc, as an angle: the board's
+    border margin :data:`~vsdrake.setup.disc_board.DISC_BORDER_MARGIN_PX` over the focal
+    length in pixels (the shortest of the file's cameras: the widest angle).
+
+    Parameters
+    ----------
+    suite : TaskSuite
+        The task file (its cameras' K and ``pixel_size``).
+
+    Returns
+    -------
+    float
+        [rad]; 0 when no camera has a ``pixel_size``.
+    """
+    from vsdrake.setup.disc_board import DISC_BORDER_MARGIN_PX
+
+    cameras = [suite.camera, *(t.camera for t in suite.tasks if t.camera is not None)]
+    per_px = [c.pixel_size / min(c.K[0, 0], c.K[1, 1]) for c in cameras
+              if c.pixel_size is not None]
+    return DISC_BORDER_MARGIN_PX * max(per_px) if per_px else 0.0
 
 
 def check_arm_paths(

@@ -61,6 +61,7 @@ ARM_CONFIG_KEYS = (
     "table_size_m",
     "camera_size_m",
     "sight_radius_m",
+    "sight_margin_rad",
 )
 
 
