@@ -105,6 +105,9 @@ _log = logging.getLogger(__name__)
 
 #: The reasons of a refusal.
 REFUSAL_KINDS = ("reach", "joint_limit", "singularity", "collision", "occlusion")
+#: How far beyond the sight cones [m] their slack is measured (a refined path sample is not
+#: checked for occlusion while the arm and the camera moved less than the slack).
+SIGHT_LOOK_M = 0.02
 #: Longest joint step [rad] of one resolved-rate iteration of the path check.
 _MAX_ITERATION_STEP = 0.2
 #: Iterations allowed to reach one sample.
@@ -335,9 +338,11 @@ def _joint_names(arm: ArmModel) -> list[str]:
 
 
 def _sample_failure(
-    arm: ArmModel, q: np.ndarray, X: np.ndarray, where: _Sample, values: dict
+    arm: ArmModel, q: np.ndarray, X: np.ndarray, where: _Sample, values: dict,
+    sight: dict | None = None,
 ) -> tuple[str, str, dict] | None:
-    """Singularity or collision at a reached sample (and its values into ``values``)."""
+    """Singularity, collision or occlusion at a reached sample (and its values into
+    ``values``; ``sight``: the state of the occlusion check along a path)."""
     checks = arm.checks
     J = arm.jacobian(q)
     sv = np.linalg.svd(J, compute_uv=False)
@@ -371,21 +376,38 @@ def _sample_failure(
                 {"distance_m": d, "pair": [a, b], "p_WC": X[:3, 3].tolist()},
             )
     if checks.sight_radius_m is not None:  # every checked sample, the refined ones too
-        blocked = arm.sight_blocked(q, X, checks.sight_radius_m, checks.sight_margin_rad)
-        if blocked is not None:
-            j, link, depth = blocked
-            border = (f" and {1e3 * checks.sight_margin_rad:.3g} mrad of clear border around it"
-                      if checks.sight_margin_rad > 0.0 else "")
-            return (
-                "occlusion",
-                (
-                    f"{link} hides target point {j} from the camera at {where.label} (camera at "
-                    f"p_W = {p} m), {depth:.3g} m in front of the camera (the line of sight to the "
-                    f"point must keep its {checks.sight_radius_m:g} m disc{border} clear)"
-                ),
-                {"point": j, "link": link, "depth_m": depth, "p_WC": X[:3, 3].tolist()},
-            )
+        return _sight_failure(arm, q, X, where, sight)
     return None
+
+
+def _sight_failure(arm: ArmModel, q, X, where: _Sample, sight: dict | None):
+    """Occlusion at a reached sample, or None. ``sight`` (updated) holds the joints, camera
+    position and slack of the last sample checked: a refined sample is skipped while no
+    point of the arm and not the camera (the cones' apex) can have moved by that slack."""
+    checks = arm.checks
+    c = X[:3, 3]
+    if sight and where.fraction < 1.0:
+        moved = arm.point_step(sight["q"], q) + float(np.linalg.norm(c - sight["c"]))
+        if moved < sight["slack"]:
+            return None
+    blocked, slack = arm.sight_check(q, X, checks.sight_radius_m, checks.sight_margin_rad,
+                                     SIGHT_LOOK_M)
+    if sight is not None:
+        sight.update(q=np.array(q, dtype=float), c=np.array(c, dtype=float), slack=slack)
+    if blocked is None:
+        return None
+    j, link, depth = blocked
+    border = (f" and {1e3 * checks.sight_margin_rad:.3g} mrad of clear border around it"
+              if checks.sight_margin_rad > 0.0 else "")
+    return (
+        "occlusion",
+        (
+            f"{link} hides target point {j} from the camera at {where.label} (camera at "
+            f"p_W = {_fmt(c)} m), {depth:.3g} m in front of the camera (the line of sight to the "
+            f"point must keep its {checks.sight_radius_m:g} m disc{border} clear)"
+        ),
+        {"point": j, "link": link, "depth_m": depth, "p_WC": c.tolist()},
+    )
 
 
 def check_camera_pose(arm: ArmModel, X_WC: np.ndarray, what: str = "camera pose") -> np.ndarray:
@@ -468,9 +490,11 @@ def check_camera_path(
     def report(failure=None):
         return PathReport(failure, *(np.array(rows[k], dtype=float) for k in rows))
 
+    sight: dict = {}  # the last sample the lines of sight were checked at
+
     def visit(q_k, X, where: _Sample) -> PathFailure | None:
         values: dict = {}
-        found = _sample_failure(arm, q_k, X, where, values)
+        found = _sample_failure(arm, q_k, X, where, values, sight)
         rows["q"].append(q_k)
         rows["sample"].append(where.index - 1 + where.fraction)
         for key in ("manipulability", "yoshikawa", "clearance", "joint_margin"):

@@ -278,28 +278,59 @@ class ArmModel:
         -------
         None, or ``(point index, link geometry name, distance from the camera [m])``.
         """
+        return self.sight_check(q, X_WC, radius, margin_rad)[0]
+
+    def sight_check(self, q: np.ndarray, X_WC: np.ndarray, radius: float,
+                    margin_rad: float = 0.0, look_m: float = 0.0):
+        """:meth:`sight_blocked`, and how far the arm's links keep out of the cones.
+
+        Parameters
+        ----------
+        q : numpy.ndarray
+            (n,) joint positions [rad].
+        X_WC : numpy.ndarray
+            (4, 4) the camera pose in the world.
+        radius : float
+            The discs' radius [m].
+        margin_rad : float
+            The clear border around each disc [rad].
+        look_m : float
+            How far beyond the cones [m] the slack is measured.
+
+        Returns
+        -------
+        tuple
+            ``(blocked, slack_m)``: ``blocked`` as :meth:`sight_blocked` returns it;
+            ``slack_m`` the smallest distance [m] of a link outside a cone to that cone's
+            surface at a checked point of the line of sight, at most ``look_m`` (0 when
+            blocked).
+        """
         sc = self.scene
         if sc.X_WO is None or sc.points_O is None or not self._bodies:
-            return None
+            return None, float(look_m)
         self.set_positions(q)
         query = self._query()
         inspector = query.inspector()
         c = X_WC[:3, 3]
         P = (sc.X_WO[:3, :3] @ np.asarray(sc.points_O, dtype=float).T).T + sc.X_WO[:3, 3]
+        slack = float(look_m)
         for j, p in enumerate(P):
             length = float(np.linalg.norm(p - c))
             reach = radius + margin_rad * length
             for s in np.arange(0.005, length - 0.005, 0.005) / length:
                 x = c + s * (p - c)
                 try:
-                    near = query.ComputeSignedDistanceToPoint(x, s * reach + 1e-9)
+                    near = query.ComputeSignedDistanceToPoint(x, s * reach + look_m + 1e-9)
                 except RuntimeError:  # shapes without point distance (meshes): not checked
-                    return None
+                    return None, 0.0
                 for d in near:
                     body = self.plant.GetBodyFromFrameId(inspector.GetFrameId(d.id_G))
-                    if body.model_instance() == self.model and d.distance < s * reach:
-                        return j, inspector.GetName(d.id_G), s * length
-        return None
+                    if body.model_instance() != self.model:
+                        continue
+                    if d.distance < s * reach:
+                        return (j, inspector.GetName(d.id_G), s * length), 0.0
+                    slack = min(slack, float(d.distance - s * reach))
+        return None, slack
 
     def point_step(self, q_a: np.ndarray, q_b: np.ndarray) -> float:
         """Upper bound [m] on how far a point of the arm's collision geometry moves from
