@@ -53,8 +53,15 @@ The rules (thresholds in :class:`~vsdrake.diagrams.arm_description.ArmChecks`):
   checked samples, so no contact can hide between samples.
 
 * **occlusion** (only with ``sight_radius_m``, set for the rendered camera to the discs'
-  radius): at every given sample no link may come into the cone from the camera to a
-  target disc, where it would hide the disc from the detector.
+  radius): at every checked sample (the refined ones too: a link sweeps through a line of
+  sight between two given samples, 0.2 s apart on a typical plan, unseen by them) no link
+  may come into the cone from the camera to a target disc, where it would hide the disc
+  from the detector, widened by
+  ``sight_margin_rad``: the detector needs a clear border of a few pixels around each disc
+  (a link that grazes a disc's rim joins or bites its blob, and the disc is lost), so the
+  rendered camera's check keeps :data:`~vsdrake.setup.disc_board.DISC_BORDER_MARGIN_PX`
+  over the focal length in pixels of angle around each disc, ``sight_margin_rad * L``
+  metres at a disc ``L`` metres away.
 
 The initial pose must be reachable (the plant starts there). The desired pose is refused
 for reach when Drake's IK finds no solution and no candidate path reaches it either (the IK
@@ -98,6 +105,9 @@ _log = logging.getLogger(__name__)
 
 #: The reasons of a refusal.
 REFUSAL_KINDS = ("reach", "joint_limit", "singularity", "collision", "occlusion")
+#: How far beyond the sight cones [m] their slack is measured (a refined path sample is not
+#: checked for occlusion while the arm and the camera moved less than the slack).
+SIGHT_LOOK_M = 0.02
 #: Longest joint step [rad] of one resolved-rate iteration of the path check.
 _MAX_ITERATION_STEP = 0.2
 #: Iterations allowed to reach one sample.
@@ -328,9 +338,11 @@ def _joint_names(arm: ArmModel) -> list[str]:
 
 
 def _sample_failure(
-    arm: ArmModel, q: np.ndarray, X: np.ndarray, where: _Sample, values: dict
+    arm: ArmModel, q: np.ndarray, X: np.ndarray, where: _Sample, values: dict,
+    sight: dict | None = None,
 ) -> tuple[str, str, dict] | None:
-    """Singularity or collision at a reached sample (and its values into ``values``)."""
+    """Singularity, collision or occlusion at a reached sample (and its values into
+    ``values``; ``sight``: the state of the occlusion check along a path)."""
     checks = arm.checks
     J = arm.jacobian(q)
     sv = np.linalg.svd(J, compute_uv=False)
@@ -363,20 +375,39 @@ def _sample_failure(
                 ),
                 {"distance_m": d, "pair": [a, b], "p_WC": X[:3, 3].tolist()},
             )
-    if checks.sight_radius_m is not None and where.fraction >= 1.0:
-        blocked = arm.sight_blocked(q, X, checks.sight_radius_m)
-        if blocked is not None:
-            j, link, depth = blocked
-            return (
-                "occlusion",
-                (
-                    f"{link} hides target point {j} from the camera at {where.label} (camera at "
-                    f"p_W = {p} m), {depth:.3g} m in front of the camera (the line of sight to the "
-                    f"point must keep its {checks.sight_radius_m:g} m disc clear)"
-                ),
-                {"point": j, "link": link, "depth_m": depth, "p_WC": X[:3, 3].tolist()},
-            )
+    if checks.sight_radius_m is not None:  # every checked sample, the refined ones too
+        return _sight_failure(arm, q, X, where, sight)
     return None
+
+
+def _sight_failure(arm: ArmModel, q, X, where: _Sample, sight: dict | None):
+    """Occlusion at a reached sample, or None. ``sight`` (updated) holds the joints, camera
+    position and slack of the last sample checked: a refined sample is skipped while no
+    point of the arm and not the camera (the cones' apex) can have moved by that slack."""
+    checks = arm.checks
+    c = X[:3, 3]
+    if sight and where.fraction < 1.0:
+        moved = arm.point_step(sight["q"], q) + float(np.linalg.norm(c - sight["c"]))
+        if moved < sight["slack"]:
+            return None
+    blocked, slack = arm.sight_check(q, X, checks.sight_radius_m, checks.sight_margin_rad,
+                                     SIGHT_LOOK_M)
+    if sight is not None:
+        sight.update(q=np.array(q, dtype=float), c=np.array(c, dtype=float), slack=slack)
+    if blocked is None:
+        return None
+    j, link, depth = blocked
+    border = (f" and {1e3 * checks.sight_margin_rad:.3g} mrad of clear border around it"
+              if checks.sight_margin_rad > 0.0 else "")
+    return (
+        "occlusion",
+        (
+            f"{link} hides target point {j} from the camera at {where.label} (camera at "
+            f"p_W = {_fmt(c)} m), {depth:.3g} m in front of the camera (the line of sight to the "
+            f"point must keep its {checks.sight_radius_m:g} m disc{border} clear)"
+        ),
+        {"point": j, "link": link, "depth_m": depth, "p_WC": c.tolist()},
+    )
 
 
 def check_camera_pose(arm: ArmModel, X_WC: np.ndarray, what: str = "camera pose") -> np.ndarray:
@@ -429,8 +460,9 @@ def check_camera_path(
     (the controller's solve, joint limits shrunk by the margin, null-space centering for a
     redundant arm); intervals where a point of the arm would move more than
     ``max_point_step_m`` are refined by geodesic interpolation. At every checked sample:
-    reached (else reach or joint limit), manipulability (singularity) and clearance
-    (collision), the rules of this module's docstring.
+    reached (else reach or joint limit), manipulability (singularity), clearance
+    (collision) and, with ``sight_radius_m``, the lines of sight (occlusion), the rules of
+    this module's docstring.
 
     Parameters
     ----------
@@ -458,9 +490,11 @@ def check_camera_path(
     def report(failure=None):
         return PathReport(failure, *(np.array(rows[k], dtype=float) for k in rows))
 
+    sight: dict = {}  # the last sample the lines of sight were checked at
+
     def visit(q_k, X, where: _Sample) -> PathFailure | None:
         values: dict = {}
-        found = _sample_failure(arm, q_k, X, where, values)
+        found = _sample_failure(arm, q_k, X, where, values, sight)
         rows["q"].append(q_k)
         rows["sample"].append(where.index - 1 + where.fraction)
         for key in ("manipulability", "yoshikawa", "clearance", "joint_margin"):
