@@ -305,9 +305,12 @@ def _wait_for_first_line(proc: subprocess.Popen, stream: Path) -> list[str]:
     pytest.fail(f"no result streamed (rc={proc.poll()})")
 
 
-@pytest.fixture(scope="module")
-def task_file(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("tasks") / "random10.json"
+@pytest.fixture
+def task_file(tmp_path) -> Path:
+    """Ten seeded random tasks in a file. Written per test (it takes milliseconds): a module
+    fixture would put the five tests of a killed ``vsdrake run`` that use it into one xdist
+    group (tests/conftest.py), about a third of the suite's wall time on one worker."""
+    path = tmp_path / "random10.json"
     save_tasks(random_suite(10, 21), path)
     return path
 
