@@ -17,9 +17,11 @@ from vsdrake.tasks import save_tasks
 from vsdrake.tasks.suites import DEFAULT_CAMERA, random_suite
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def one_task(tmp_path_factory):
-    """One random task on a 1280 x 960 pixel camera (pixel_size 1)."""
+    """One random task on a 1280 x 960 pixel camera (pixel_size 1). Written per test (it
+    takes milliseconds): a module fixture would make the module one xdist group
+    (tests/conftest.py), its two sweeps of a minute or so on one worker."""
     path = tmp_path_factory.mktemp("tasks") / "one.json"
     save_tasks(random_suite(1, 1, camera=replace(DEFAULT_CAMERA, pixel_size=1.0)), path)
     return path
