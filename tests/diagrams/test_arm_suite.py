@@ -1,7 +1,10 @@
 """The built-in arm suite on the arm plant: convergence, joint limits, same path as free-flying.
 
-One module fixture simulates every task of ``builtin_suite("arm")`` on both camera plants
-(about 15 s); the tests read its records.
+Each task of ``builtin_suite("arm")`` is simulated once on both camera plants (:func:`_runs`,
+cached in the process) and its two tests read the records. The two tests of a task share an
+``xdist_group`` of their own, so under ``-n 2 --dist loadgroup`` the six tasks' simulations
+(most of this module's time; the arm's differential IK is the slow part) are spread over the
+workers instead of running one after the other in a module fixture on one worker.
 """
 
 from __future__ import annotations
@@ -74,21 +77,31 @@ def test_arm_suite_is_in_front_of_the_robot():
     )
 
 
-@pytest.fixture(scope="module")
-def runs() -> dict[str, dict]:
-    """``{task: {"free": record, "arm": record}}`` for every task of the arm suite."""
-    out = {}
-    for task in SUITE.tasks:
-        out[task.name] = {
+_RUNS: dict[str, dict] = {}
+
+
+def _runs(name: str) -> dict:
+    """``{"free": record, "arm": record}``: task ``name`` of the arm suite on both plants,
+    simulated on first use and kept for the other test of the task (read, do not change)."""
+    if name not in _RUNS:
+        task = SUITE.task(name)
+        _RUNS[name] = {
             plant: simulate(build_loop(prepare_task(SUITE, task, RunConfig(plant=plant))))
             for plant in ("free", "arm")
         }
-    return out
+    return _RUNS[name]
 
 
-@pytest.mark.parametrize("name", [t.name for t in SUITE.tasks])
-def test_planned_method_converges_on_the_arm_within_joint_limits(runs, name):
-    arm = runs[name]["arm"]
+#: One parameter per task, the two tests of a task in one xdist group (they share its runs).
+TASK_PARAMS = [
+    pytest.param(t.name, id=t.name, marks=pytest.mark.xdist_group(f"arm_suite_{t.name}"))
+    for t in SUITE.tasks
+]
+
+
+@pytest.mark.parametrize("name", TASK_PARAMS)
+def test_planned_method_converges_on_the_arm_within_joint_limits(name):
+    arm = _runs(name)["arm"]
     r = compute_metrics(arm)
     assert r.status == "converged", r.message
     assert r.metrics.final_position_error_m < 1e-3 and r.metrics.final_rotation_error_deg < 0.1
@@ -99,9 +112,9 @@ def test_planned_method_converges_on_the_arm_within_joint_limits(runs, name):
     assert joints["peak_joint_speed_ratio"] < 0.5  # measured <= 0.26 of the URDF's pi rad/s
 
 
-@pytest.mark.parametrize("name", [t.name for t in SUITE.tasks])
-def test_free_and_arm_runs_follow_the_same_camera_path(runs, name):
-    free, arm = runs[name]["free"], runs[name]["arm"]
+@pytest.mark.parametrize("name", TASK_PARAMS)
+def test_free_and_arm_runs_follow_the_same_camera_path(name):
+    free, arm = _runs(name)["free"], _runs(name)["arm"]
     assert compute_metrics(free).status == "converged"
     diff = camera_path_difference(free, arm)
     # both runs last the plan's duration at least (the comparison covers the whole motion)
