@@ -176,12 +176,16 @@ def _look(diagram, context, X_WC):
 def test_rendered_tag_task_converges(tmp_path):
     """Task 0 of the issue's suite (``vsdrake tasks random --n 24 --seed 17 --tag
     tag36h11:7:0.12 --focal-px 900 --distance-min 0.35 --distance-max 0.9 --cone-deg 45
-    --pixel-size 1``), with the run's defaults. (At half the resolution, 640 x 480 with
-    f = 450 px, a 0.7 -> 0.45 m task stopped settled 1.3-1.7% of the distance off: the
-    detection limits the pose to about twice the angular precision.)"""
+    --pixel-size 1``), with the run's defaults but a 2 s settle window (default 8 s, as the
+    closed loops of test_rendered_camera.py): every frame is a 1280 x 960 software render
+    (py-spy: two thirds of this test), and the window only confirms the settled error that
+    the tolerances below check. (At half the resolution, 640 x 480 with f = 450 px, a
+    0.7 -> 0.45 m task stopped settled 1.3-1.7% of the distance off: the detection limits
+    the pose to about twice the angular precision.)"""
     from vsdrake.app.cli import main
     from vsdrake.app.run import run_task
     from vsdrake.setup.config import RunConfig
+    from vsdrake.sim.run_options import RunOptions
     from vsdrake.tasks import load_tasks
 
     path = tmp_path / "tag.json"
@@ -214,7 +218,8 @@ def test_rendered_tag_task_converges(tmp_path):
     )
     suite = load_tasks(path)
     task = suite.tasks[0]
-    result = run_task(suite, task.name, RunConfig(camera="rendered")).to_json()
+    config = RunConfig(camera="rendered", options=RunOptions(settle_window_s=2.0))
+    result = run_task(suite, task.name, config).to_json()
     distance = np.linalg.norm(task.X_OC_desired[:3, 3])
     assert result["status"] == "converged", result.get("message")
     assert result["final_position_error_m"] <= 0.005 * distance, result
