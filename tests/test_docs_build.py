@@ -41,11 +41,7 @@ def _require_docs_toolchain():
 
 @pytest.mark.slow  # about a minute: started first on a pytest-xdist worker
 def test_site_builds_with_warnings_as_errors(tmp_path):
-    """``python -m sphinx -W -b html docs <out>``: the documented build command, fresh, the
-    whole site. ``-j auto`` reads and writes the pages in parallel (every extension declares
-    itself parallel safe, or -W would fail on sphinx's warning): most of the time is furo
-    rendering each page's navigation in the write phase, which then uses both cores whenever
-    the other test worker leaves one free."""
+    """``python -m sphinx -W -b html docs <out>``: the documented build command, fresh."""
     _require_docs_toolchain()
     out = tmp_path / "html"
     run = subprocess.run(
@@ -56,8 +52,6 @@ def test_site_builds_with_warnings_as_errors(tmp_path):
             "-W",
             "-E",
             "-q",
-            "-j",
-            "auto",
             "-b",
             "html",
             str(DOCS),
