@@ -13,8 +13,8 @@ README). :func:`pytest_collection_modifyitems` puts the tests that share a modul
 session-scoped fixture of ``tests/`` into one ``xdist_group``, so each such fixture is still
 computed once per run, on one worker; every other test goes to whichever worker is free.
 
-:func:`can_render` skips the tests of a module where the VTK renderer cannot run: the
-modules that render use it (``pytestmark = pytest.mark.usefixtures("can_render")``).
+:func:`can_render` skips a test module where the VTK renderer cannot run: the modules that
+render use it (``pytestmark = pytest.mark.usefixtures("can_render")``).
 """
 
 from __future__ import annotations
@@ -99,14 +99,10 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(name))
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def can_render():
     """Skip the module's tests where the rendered camera cannot run here (no VTK render
-    context: :func:`~vsdrake.diagrams.rendered_camera.check_rendering`, with its reason).
-    Function-scoped on purpose: the check renders once per process and remembers its answer,
-    and a module fixture would chain every test of a rendering module into one xdist group
-    (:func:`pytest_collection_modifyitems`), the rendered closed loops one after the other on
-    one worker."""
+    context: :func:`~vsdrake.diagrams.rendered_camera.check_rendering`, with its reason)."""
     import vsdrake.diagrams.rendered_camera as rc
 
     try:
