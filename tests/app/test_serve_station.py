@@ -37,7 +37,8 @@ def _tasks_file(tmp_path: Path, names: list[str]) -> Path:
     from vsdrake.tasks.builtin import TASKS_DATA_DIR
 
     data = json.loads((Path(TASKS_DATA_DIR) / "roll.json").read_text())
-    data["tasks"] = [t for t in data["tasks"] if t["name"] in names]
+    by_name = {t["name"]: t for t in data["tasks"]}
+    data["tasks"] = [by_name[name] for name in names]  # in the order given
     path = tmp_path / "tasks.json"
     path.write_text(json.dumps(data))
     return path
@@ -115,10 +116,11 @@ def test_killing_the_controller_stops_the_robot_with_its_command_gap(tmp_path):
 
 def test_a_stop_request_stops_the_task_and_the_session_goes_on(tmp_path):
     """A message on the stop channel stops the robot at once; the station ends that task
-    ``stopped``, serve ends it too and runs the next task."""
+    ``stopped``, serve ends it too and runs the next task. (The long task, roll_150, is the
+    one stopped: the session's remaining time is then the short roll_090, in real time.)"""
     from drake import lcmt_drake_signal
 
-    names = ["roll_090", "roll_150"]
+    names = ["roll_150", "roll_090"]
     tasks, out, prefix = _tasks_file(tmp_path, names), tmp_path / "results.json", _prefix()
     common = ["--tasks", str(tasks), "--lcm", URL, "--channel-prefix", prefix, "--wait", "60"]
     lcm = DrakeLcm(URL)
@@ -138,11 +140,11 @@ def test_a_stop_request_stops_the_task_and_the_session_goes_on(tmp_path):
     rc_station, log_station = _finish(station)
     assert rc_serve == 1 and rc_station == 1, log_serve + log_station  # a task stopped
     first, second = json.loads(out.read_text())["results"]
-    assert first["name"] == "roll_090" and first["status"] == "stopped", first
+    assert first["name"] == "roll_150" and first["status"] == "stopped", first
     assert f"stop requested on {prefix}STOP" in first["message"]
     assert first["command_gap_s"] >= 0.0
-    assert second["name"] == "roll_150" and second["status"] == "converged", second["message"]
-    assert "roll_090: stopped (the station stopped the robot)" in log_serve, log_serve
+    assert second["name"] == "roll_090" and second["status"] == "converged", second["message"]
+    assert "roll_150: stopped (the station stopped the robot)" in log_serve, log_serve
 
 
 def test_sigterm_ends_both_processes_with_the_robot_at_rest(tmp_path):
