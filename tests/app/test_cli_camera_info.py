@@ -164,50 +164,13 @@ def test_tasks_that_do_not_fit_the_files_image_are_refused(tmp_path, capsys):
 
 
 def test_sweep_takes_the_option_and_refuses_a_bad_file(tmp_path, capsys):
-    plain, _, cam = _files(tmp_path, n=1)
+    plain, _, _ = _files(tmp_path, n=1)
     bad = tmp_path / "bad.yaml"
     bad.write_text("image_width: 1280\n")
-    out = tmp_path / "sweep"
-    assert (
-        main(
-            [
-                "sweep",
-                "--tasks",
-                str(plain),
-                "--camera-info",
-                str(bad),
-                "--out",
-                str(out),
-                "--noise-px",
-                "0",
-                "--methods",
-                "planned",
-                "--workers",
-                "0",
-            ]
-        )
-        == 2
-    )
-    assert "--camera-info" in capsys.readouterr().err and not out.exists()
     small = _calibration(tmp_path / "small.yaml", w=320, h=240)
-    assert (
-        main(
-            [
-                "sweep",
-                "--tasks",
-                str(plain),
-                "--camera-info",
-                str(small),
-                "--out",
-                str(out),
-                "--noise-px",
-                "0",
-                "--methods",
-                "planned",
-                "--workers",
-                "0",
-            ]
-        )
-        == 2
-    )
-    assert "320x240" in capsys.readouterr().err and not out.exists()
+    out = tmp_path / "sweep"
+    for info, said in ((bad, "--camera-info"), (small, "320x240")):
+        args = ["sweep", "--tasks", str(plain), "--camera-info", str(info), "--out", str(out),
+                "--noise-px", "0", "--methods", "planned", "--workers", "0"]
+        assert main(args) == 2
+        assert said in capsys.readouterr().err and not out.exists()

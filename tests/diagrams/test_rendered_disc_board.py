@@ -7,31 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vsdrake.geometry.se3 import pose
+from tests.support.disc_boards import F, near_border_suite
 from vsdrake.sim.run_options import RunOptions
-from vsdrake.tasks.model import CameraModel, Task, TaskSuite
-from vsdrake.tasks.suites import square_target
-
-F = 240.0
-CAMERA = CameraModel(
-    K=[[F, 0.0, 120.0], [0.0, F, 120.0], [0.0, 0.0, 1.0]],
-    image_bounds=[[0.0, 240.0], [0.0, 240.0]],
-    pixel_size=1.0,
-)
-
 
 pytestmark = pytest.mark.usefixtures("can_render")  # tests/conftest.py
-
-
-def _near_border_suite() -> TaskSuite:
-    """Initial view: fronto-parallel at 0.6 m, the points at x_O = +0.1 m 8 px from the right
-    border (the default 0.03 m discs are 12 px: cut); desired: centred at 0.5 m, rolled."""
-    Z, gap = 0.6, 8.0
-    t_x = 0.1 - (120.0 - gap) * Z / F
-    c, s = np.cos(np.deg2rad(20.0)), np.sin(np.deg2rad(20.0))
-    roll = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    task = Task("near_border", pose(np.eye(3), [t_x, 0.0, -Z]), pose(roll, [0.0, 0.0, -0.5]))
-    return TaskSuite(CAMERA, square_target(0.2), (task,))
 
 
 def test_near_border_task_converges_with_the_fitted_discs(monkeypatch):
@@ -41,7 +20,7 @@ def test_near_border_task_converges_with_the_fitted_discs(monkeypatch):
     from vsdrake.app.run import run_task
     from vsdrake.setup.config import RunConfig
 
-    suite = _near_border_suite()
+    suite = near_border_suite()
     config = RunConfig(camera="rendered", options=RunOptions(settle_window_s=2.0))
     with monkeypatch.context() as m:  # the fixed default board: refused
         m.setattr(prepare, "fitted_board", lambda *a, **k: TargetBoard())

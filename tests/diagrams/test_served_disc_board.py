@@ -4,49 +4,23 @@ render it, so that the served detector's disc radius is the simulated loop's."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import vsdrake.diagrams.rendered_camera as rc
 from vsdrake.diagrams.target_geometry import board_layout
 
 from tests.diagrams.test_lcm_served_loop import Lockstep
-from vsdrake.geometry.se3 import pose
+from tests.support.disc_boards import CAMERA, near_border_suite
 from vsdrake.setup.config import RunConfig
 from vsdrake.setup.prepare import prepare_task
 from vsdrake.setup.served import printed_board
 from vsdrake.sim.stop_rule import SETTLED
-from vsdrake.tasks.model import CameraModel, Task, TaskSuite
-from vsdrake.tasks.suites import square_target
+from vsdrake.tasks.model import CameraModel
 
-F = 240.0
-CAMERA = CameraModel(
-    K=[[F, 0.0, 120.0], [0.0, F, 120.0], [0.0, 0.0, 1.0]],
-    image_bounds=[[0.0, 240.0], [0.0, 240.0]],
-    pixel_size=1.0,
-)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def can_render():
-    try:
-        rc.check_rendering()
-    except rc.RenderUnavailableError as err:
-        pytest.skip(str(err))
-
-
-def _near_border_suite() -> TaskSuite:
-    """The initial view's points 8 px from the right border at 0.6 m (the default 0.03 m
-    discs, 12 px, would be cut: the fitted ones are about 5 px); desired centred, rolled."""
-    Z, gap = 0.6, 8.0
-    t_x = 0.1 - (120.0 - gap) * Z / F
-    c, s = np.cos(np.deg2rad(20.0)), np.sin(np.deg2rad(20.0))
-    roll = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    task = Task("near_border", pose(np.eye(3), [t_x, 0.0, -Z]), pose(roll, [0.0, 0.0, -0.5]))
-    return TaskSuite(CAMERA, square_target(0.2), (task,))
+pytestmark = pytest.mark.usefixtures("can_render")  # tests/conftest.py
 
 
 def test_the_printed_board_is_the_simulations_fitted_board():
-    suite = _near_border_suite()
+    suite = near_border_suite()
     task = suite.tasks[0]
     prepared = prepare_task(suite, task, RunConfig(camera="rendered"))
     board = printed_board(suite, task)
@@ -58,7 +32,7 @@ def test_the_printed_board_is_the_simulations_fitted_board():
 def test_the_served_detector_sees_the_discs_the_station_renders():
     """On the images stream the served detector's disc radius is the simulated detector's
     (before: the default board's 0.03 m, for 0.0125 m discs), and the loop converges."""
-    suite = _near_border_suite()
+    suite = near_border_suite()
     board = printed_board(suite, suite.tasks[0])
     loop = Lockstep(suite, "near_border", RunConfig(camera="rendered"), "images", board=board)
     served = loop.loop.systems["detector"]
@@ -74,7 +48,7 @@ def test_a_features_stream_or_a_tag_needs_no_board():
 
     from vsdrake.tasks.target import parse_tag_spec
 
-    suite = _near_border_suite()
+    suite = near_border_suite()
     no_pixels = replace(suite, camera=CameraModel(K=CAMERA.K, image_bounds=CAMERA.image_bounds))
     assert printed_board(no_pixels, no_pixels.tasks[0]) is None
     tagged = replace(suite, points_O=None, tag=parse_tag_spec("tag36h11:7:0.2"))
