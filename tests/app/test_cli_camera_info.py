@@ -30,6 +30,13 @@ distortion_coefficients:
 """
 
 
+
+def run_with_camera_info(tasks, camera_info, out) -> int:
+    """``vsdrake run --tasks TASKS --camera-info FILE --out OUT --workers 0``'s exit code."""
+    args = ["run", "--tasks", str(tasks), "--camera-info", str(camera_info), "--out", str(out)]
+    return main([*args, "--workers", "0"])
+
+
 def _calibration(path, w=1280, h=960):
     path.write_text(ROS.format(w=w, h=h, cx=(w - 1) / 2, cy=(h - 1) / 2))
     return path
@@ -95,42 +102,12 @@ def test_a_bad_file_is_refused_and_nothing_is_written(tmp_path, capsys, text, wo
     plain, _, cam = _files(tmp_path, n=1)
     cam.write_text(text)
     out = tmp_path / "out" / "r.json"
-    assert (
-        main(
-            [
-                "run",
-                "--tasks",
-                str(plain),
-                "--camera-info",
-                str(cam),
-                "--out",
-                str(out),
-                "--workers",
-                "0",
-            ]
-        )
-        == 2
-    )
+    assert run_with_camera_info(plain, cam, out) == 2
     err = capsys.readouterr().err
     assert "--camera-info" in err and words in err
     assert not (tmp_path / "out").exists()
     missing = tmp_path / "none.yaml"
-    assert (
-        main(
-            [
-                "run",
-                "--tasks",
-                str(plain),
-                "--camera-info",
-                str(missing),
-                "--out",
-                str(out),
-                "--workers",
-                "0",
-            ]
-        )
-        == 2
-    )
+    assert run_with_camera_info(plain, missing, out) == 2
     assert "none.yaml" in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
@@ -138,22 +115,7 @@ def test_tasks_that_do_not_fit_the_files_image_are_refused(tmp_path, capsys):
     plain, _, _ = _files(tmp_path, n=2)
     small = _calibration(tmp_path / "small.yaml", w=320, h=240)
     out = tmp_path / "out" / "r.json"
-    assert (
-        main(
-            [
-                "run",
-                "--tasks",
-                str(plain),
-                "--camera-info",
-                str(small),
-                "--out",
-                str(out),
-                "--workers",
-                "0",
-            ]
-        )
-        == 2
-    )
+    assert run_with_camera_info(plain, small, out) == 2
     err = capsys.readouterr().err
     assert "--camera-info" in err and "320x240" in err and "outside the image bounds" in err
     assert not (tmp_path / "out").exists()
