@@ -30,7 +30,6 @@ distortion_coefficients:
 """
 
 
-
 def run_with_camera_info(tasks, camera_info, out) -> int:
     """``vsdrake run --tasks TASKS --camera-info FILE --out OUT --workers 0``'s exit code."""
     args = ["run", "--tasks", str(tasks), "--camera-info", str(camera_info), "--out", str(out)]
