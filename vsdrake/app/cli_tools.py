@@ -113,8 +113,8 @@ def add_bench_parser(sub) -> None:
     b.add_argument("--suite-tasks", type=int, default=1000,
                    help="wall time of `run` (planned, --workers, default --batch) on a random "
                         "suite of this many tasks, and the waste ratio of its batches "
-                        "(task-frames stepped per task-frame needed; default %(default)s; "
-                        "0: skip)")
+                        "(task-frames stepped per task-frame needed); 0: skip "
+                        "(default %(default)s)")
     b.add_argument("--throughput-tasks", type=int, default=None,
                    help="the old name of --suite-tasks")
     b.add_argument("--workers", type=int, default=2,
