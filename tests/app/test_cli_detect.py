@@ -140,3 +140,14 @@ def test_colour_and_16_bit_photos(photos, tmp_path):
     Image.fromarray(grey.astype(np.uint16) * 257).save(tmp_path / "deep.png")
     np.testing.assert_array_equal(read_image(str(tmp_path / "rgb.png")), grey)
     np.testing.assert_array_equal(read_image(str(tmp_path / "deep.png")), grey)
+
+
+def test_detect_help_states_its_own_exit_codes(capsys):
+    """``vsdrake detect -h`` ends with what its exit codes mean for photos, not the task
+    commands' ("every task ran without error")."""
+    with pytest.raises(SystemExit):
+        main(["detect", "-h"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "exit codes: 0 every photo was read" in text
+    assert "1 some image could not be read" in text and "2 bad options" in text
+    assert "every task ran" not in text

@@ -43,10 +43,13 @@ log = logging.getLogger(__name__)
 
 __all__ = ["add_detect_parser", "cmd_detect", "read_image", "MAX_IMAGE_PIXELS"]
 
-#: What the exit codes mean for ``vsdrake detect`` (in its ``-h`` description).
-EXIT_CODES_MEANING = ("Exit code 1: some image could not be read or does not match the camera "
-                      "info's size (its entry says why; the others are written); 2: bad "
-                      "options, camera info file or --out (nothing is written).")
+#: What the exit codes mean for ``vsdrake detect`` (its ``-h`` epilog, instead of the task
+#: commands' ``vsdrake.app.options.EXIT_CODES_HELP``).
+EXIT_CODES_MEANING = ("exit codes: 0 every photo was read and the detections written (a photo "
+                      "without the family's tags has an empty list); 1 some image could not be "
+                      "read or does not match the camera info's size (its entry says why; the "
+                      "others are written); 2 bad options, camera info file or --out (nothing "
+                      "is written); 130 interrupted (nothing is written)")
 #: Largest photo read [pixels].
 MAX_IMAGE_PIXELS = 100_000_000
 PIXEL_CONVENTION = "OpenCV: the centre of the top-left pixel is (0, 0), u right, v down"
@@ -156,7 +159,7 @@ def add_detect_parser(sub: argparse._SubParsersAction) -> None:
         description="Detect the tags of a family in photos. Corners are raw pixel coordinates "
         "in OpenCV's convention (the centre of the top-left pixel is (0, 0)), top-left, "
         "top-right, bottom-right, bottom-left of the printed tag; with --camera-info also the "
-        "undistorted normalised corners (corners_normalized). " + EXIT_CODES_MEANING)
+        "undistorted normalised corners (corners_normalized).", epilog=EXIT_CODES_MEANING)
     p.add_argument("images", nargs="+", metavar="IMAGE", help="photos (PNG, JPEG, ...)")
     p.add_argument("--family", required=True, help="tag family, e.g. tag36h11 (also tag25h9, "
                    "tag16h5)")
