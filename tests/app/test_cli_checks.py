@@ -138,8 +138,13 @@ def test_run_out_jsonl_is_refused(tmp_path, capsys, one_task):
 
 
 def test_exit_codes_are_in_every_help(capsys):
+    """Every command's -h ends with the task commands' exit codes, but ``detect``, whose
+    codes are about photos (its own, from vsdrake.app.detect)."""
+    from vsdrake.app.detect import EXIT_CODES_MEANING
+
+    own = {"detect": EXIT_CODES_MEANING}
     for name, sub in _subparsers(build_parser()):
-        assert sub.epilog == EXIT_CODES_HELP, name
+        assert sub.epilog == own.get(name, EXIT_CODES_HELP), name
     with pytest.raises(SystemExit):
         main(["run", "-h"])
     assert "130 interrupted" in " ".join(capsys.readouterr().out.split())
