@@ -133,50 +133,10 @@ def test_a_rendered_task_with_a_lens_converges(tmp_path):
     -0.0005``) on the camera scaled to 320 x 240 (f = 225 px, the same rays, the same lens):
     planned from rendered, detected and undistorted images, servoed on rendered raw images.
     (Measured: converged 0.34% of the distance and 0.17 deg off, 434 frames, 20 s of CPU.)"""
-    import json
-
-    from vsdrake.app.cli import main
     from vsdrake.app.run import run_task
     from vsdrake.setup.config import RunConfig
-    from vsdrake.tasks import load_tasks
 
-    path = tmp_path / "lens.json"
-    args = [
-        "tasks",
-        "random",
-        "--n",
-        "1",
-        "--seed",
-        "17",
-        "--tag",
-        "tag36h11:7:0.12",
-        "--focal-px",
-        "900",
-        "--distance-min",
-        "0.35",
-        "--distance-max",
-        "0.5",
-        "--cone-deg",
-        "45",
-        "--roll-deg",
-        "180",
-        "--pixel-size",
-        "1",
-        "--distortion",
-        "-0.28",
-        "0.09",
-        "0.001",
-        "-0.0005",
-        "--out",
-        str(path),
-    ]
-    assert main(args) == 0
-    data = json.loads(path.read_text())
-    camera = data["camera"]
-    camera["K"] = (0.25 * np.array(camera["K"]) * [[1], [1], [4]]).tolist()  # K[2, 2] stays 1
-    camera["image_bounds"] = (0.25 * np.array(camera["image_bounds"])).tolist()
-    path.write_text(json.dumps(data))
-    suite = load_tasks(path)
+    suite = _lens_suite(tmp_path, off_axis=False)
     task = suite.tasks[0]
     result = run_task(suite, task.name, RunConfig(camera="rendered")).to_json()
     distance = np.linalg.norm(task.X_OC_desired[:3, 3])
@@ -188,15 +148,15 @@ def test_a_rendered_task_with_a_lens_converges(tmp_path):
         assert result["detection_error_px_rms"] <= 0.3, result
 
 
-def _lens_suite(tmp_path, lens=True):
-    """One task of the issue's lens suite on the camera scaled to 320 x 240, the tag 14-18 deg
-    off the optical axis (where the lens moves it)."""
+def _lens_suite(tmp_path, lens=True, off_axis=True):
+    """One task of the issue's lens suite on the camera scaled to 320 x 240; with
+    ``off_axis``, the tag 14-18 deg off the optical axis (where the lens moves it)."""
     import json
 
     from vsdrake.app.cli import main
     from vsdrake.tasks import load_tasks
 
-    path = tmp_path / f"lens_{lens}.json"
+    path = tmp_path / f"lens_{lens}_{off_axis}.json"
     args = [
         "tasks",
         "random",
@@ -216,15 +176,13 @@ def _lens_suite(tmp_path, lens=True):
         "45",
         "--roll-deg",
         "180",
-        "--tilt-min-deg",
-        "14",
-        "--tilt-deg",
-        "18",
         "--pixel-size",
         "1",
         "--out",
         str(path),
     ]
+    if off_axis:
+        args[-2:-2] = ["--tilt-min-deg", "14", "--tilt-deg", "18"]
     if lens:
         args[-2:-2] = ["--distortion", *map(str, LENS[:4])]
     assert main(args) == 0
